@@ -17,9 +17,7 @@ $(STAMP): pyproject.toml
 
 # The main job on the built-in simulator, end to end as far as the pipeline goes.
 demo: install
-	$(BIN)/hri record --subject A --protocol full
-	$(BIN)/hri record --subject B --protocol full
-	$(BIN)/hri record --subject C --protocol full
+	for s in A B C D E F G; do $(BIN)/hri record --subject $$s --protocol full || exit 1; done
 	$(BIN)/hri recordings ls
 	$(BIN)/hri recordings info $$(ls recordings/C/*.mcap | tail -1)
 	$(BIN)/hri plot recording $$(ls recordings/C/*.mcap | tail -1) --start 20 --seconds 60 --out artifacts/plots/C-session.png
@@ -34,11 +32,13 @@ demo: install
 	$(BIN)/hri calibrate --subject C --plot
 	$(BIN)/hri plot segments $$(ls recordings/C/*.mcap | tail -1) --start 20 --seconds 60
 	$(BIN)/hri eval segmentation --subjects A,B,C,D,E,F,G --experts A,B
-	# gesture features and datasets (paper sections 2.2 and 4.3) from the full sessions of A, B and C
-	$(BIN)/hri dataset build --subjects A,B,C
+	# gesture datasets (sections 2.2, 4.3) from the full sessions, segmented by motion with the
+	# experts' thresholds: the paper calibrated on A and B only
+	$(BIN)/hri calibrate --subject experts --from A,B
+	$(BIN)/hri dataset build --segmentation motion --calibration artifacts/calibration/experts.json
 	$(BIN)/hri dataset info
 	$(BIN)/hri plot dg --label DG2 --subject A
-	# classifiers (section 4.4): train on the experts, Table 2 on A, B and C
+	# classifiers (section 4.4): train on the experts, Table 2 on A-G
 	$(BIN)/hri train --subjects A,B
 	$(BIN)/hri eval --train A,B
 	@echo "demo done: sessions in recordings/, plots in artifacts/plots/, Table 1 in artifacts/reports/segmentation.md, datasets in artifacts/datasets/, Table 2 in artifacts/reports/eval.md"

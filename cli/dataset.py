@@ -35,6 +35,8 @@ def gesture_recordings(ws: Workspace, subjects: list[str]) -> list[Recording]:
 def build_cmd(
     subjects: str = typer.Option("A,B,C,D,E,F,G", "--subjects", help="Subjects whose recordings to use, comma-separated."),
     segmentation: str = typer.Option("oracle", "--segmentation", help="oracle (annotated blocks) or motion (calibrated segmentation)."),
+    calibration: Path | None = typer.Option(None, "--calibration", "-c", help="With motion: one calibration JSON for every "
+                                            "subject (default: each subject's own artifacts/calibration/<subject>.json)."),
     sg: str = typer.Option("acc,euler", "--sg", help="Quantities of the SG vector, in order (eq. 10-11)."),
     dg: str = typer.Option("arm_vectors", "--dg", help="arm_vectors (eq. 12) or channels (raw acc/gyr, layouts without orientation)."),
     eta: str = typer.Option("42", "--eta", help="DG frames after resampling (eq. 13), or auto (the shortest DG)."),
@@ -45,6 +47,7 @@ def build_cmd(
     recording and sha256, and the block's start and stop.
 
     Example: hri dataset build --subjects A,B,C --segmentation oracle --eta 42
+    Example: hri dataset build --segmentation motion --calibration artifacts/calibration/experts.json
     """
     from cli.segmentation import calibration_path, load_calibration
     from pipeline import datasets
@@ -55,10 +58,11 @@ def build_cmd(
                                   "eta": eta if eta == "auto" else _int(eta)}, "options")
     names = [s for s in subjects.split(",") if s]
     recs = gesture_recordings(ws, names)
+    shared = load_calibration(calibration) if calibration else None
     with progress(transient=True) as bar:
         task = bar.add_task("features", total=len(recs))
         sg_ds, dg_ds = datasets.build(recs, spec, segmentation,
-                                      lambda s: load_calibration(calibration_path(ws, s)), lambda: bar.advance(task))
+                                      lambda s: shared or load_calibration(calibration_path(ws, s)), lambda: bar.advance(task))
     out = ws.artifacts / "datasets"
     for ds in (sg_ds, dg_ds):
         path = datasets.write(ds, out / f"{ds.kind}.parquet")

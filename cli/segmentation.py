@@ -45,6 +45,8 @@ def load_calibration(path: Path) -> Calibration:
 def calibrate_cmd(
     subject: str = typer.Option(..., "--subject", "-s", help="Whose thresholds (also the output name)."),
     recording: list[Path] = typer.Option(None, "--recording", "-r", help="Recording(s) with calibration blocks (default: the subject's newest)."),
+    pooled: str | None = typer.Option(None, "--from", help="Pool the newest calibration blocks of these subjects, e.g. A,B "
+                                      "(the paper's shared calibration; --subject then names the result, e.g. experts)."),
     plot: bool = typer.Option(False, "--plot", help="Also write the GA convergence curve (PNG)."),
     w: int = typer.Option(20, "--w", min=1, help="Sliding window, frames (eq. 1)."),
     k_s: float = typer.Option(3.0, "--k-s", min=0.0, help="Threshold sensitivity (eq. 3)."),
@@ -59,11 +61,15 @@ def calibrate_cmd(
     fitness per generation, the recordings and their sha256).
 
     Example: hri calibrate --subject C --plot
+    Example: hri calibrate --subject experts --from A,B
     """
     ws = workspace()
     check_subject(subject)
+    if recording and pooled:
+        raise UserError("give either --recording or --from, not both")
+    owners = [check_subject(s) for s in pooled.split(",") if s] if pooled else [subject]
     recs = [read_recording(p) for p in recording] if recording else [
-        _with_kinds(ws, subject, {"calibration-static", "calibration-motion"})]
+        _with_kinds(ws, s, {"calibration-static", "calibration-motion"}) for s in owners]
     cal = calibrate(recs, subject, MotionParams(w, k_s, population, mutation, generations, seed))
     out = write_json(calibration_path(ws, subject), cal.to_json())
     console.print(f"subject {subject}: {len(cal.features)} features, calibration error {100 * cal.error:.1f} % after "

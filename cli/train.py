@@ -126,9 +126,10 @@ def eval_cmd(
             if not per_subject:
                 continue
             cells = list(per_subject.values())
-            total = np.sum([c["confusion"] for c in cells], axis=0)  # every cell uses the dataset's sorted labels
+            panels = {s: c["confusion"] for s, c in per_subject.items()}
+            panels["all"] = np.sum(list(panels.values()), axis=0)  # every cell uses the dataset's sorted labels
             stem = reports / "confusion" / f"{name}-{kind}-{method}"
             write_json(f"{stem}.json", [r for c in cells for r in report.confusion_records_from_matrix(c["confusion"], c["labels"])])
-            save_figure(report.confusion_figure(total, cells[0]["labels"], f"{kind.upper()} {method}, all tested subjects"), f"{stem}.png")
+            save_figure(report.confusion_figure(panels, cells[0]["labels"], f"{report.row_name(kind, method)} per tested subject"), f"{stem}.png")
     print(text)
     print(reports / f"{name}.md")

@@ -150,6 +150,8 @@ def build(recordings: list[Recording], spec: FeatureSpec = FeatureSpec(), mode: 
         for b in gesture_blocks(rec, mode, cal):
             info = {"label": b.label, "subject": rec.subject, "repetition": b.repetition, "recording": str(rec.path),
                     "sha256": sha, "start_ns": b.start_ns, "stop_ns": b.stop_ns}
+            if cal is not None:
+                info["calibration"] = cal.subject
             if b.kind == "sg":
                 sg_rows.append((sg_vector(rec, b.start_ns, b.stop_ns, spec), info))
             else:

@@ -77,6 +77,21 @@ def test_motion_segmentation_finds_most_gestures(ws):
     assert len(sg.x) >= 0.9 * 96 and len(dg.x) >= 0.9 * 48
 
 
+def test_cli_pooled_calibration_segments_everyone(ws):
+    """The paper's protocol: thresholds from the experts' calibration, no calibration of C."""
+    code, out, err = run_hri("calibrate", "--subject", "experts", "--from", "A", "--generations", "5", cwd=ws, timeout=120)
+    assert code == 0, err
+    cal = ws / "artifacts/calibration/experts.json"
+    code, out, err = run_hri("dataset", "build", "--subjects", "A,C", "--segmentation", "motion", "--calibration", cal,
+                             cwd=ws, timeout=120)
+    assert code == 0, err
+    sg = datasets.load(ws / "artifacts/datasets/sg.parquet")
+    assert sg.meta["mode"] == "motion" and set(sg.columns["calibration"]) == {"experts"}
+    assert set(sg.columns["subject"]) == {"A", "C"} and not (ws / "artifacts/calibration/C.json").exists()
+    code, _, err = run_hri("calibrate", "--subject", "x", "--from", "A", "--recording", cal, cwd=ws)
+    assert code == 1 and "not both" in err
+
+
 def test_cli_build_info_and_plot(ws):
     code, out, err = run_hri("dataset", "build", "--subjects", "A,C", cwd=ws, timeout=120)
     assert code == 0, err

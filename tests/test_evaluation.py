@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from pipeline.evaluation.metrics import cell, composed_accuracy, wilson
+from pipeline.evaluation.metrics import cell, composed_accuracy, mcnemar, wilson
 from pipeline.evaluation.report import (
     PAPER_TABLE2,
     confusion_figure,
@@ -102,5 +102,14 @@ def test_confusion_records_and_figure():
     assert len(records) == 3 and records[1] == {"actual": "SG2", "predicted": "SG3"}
     rebuilt = confusion_records_from_matrix([[1, 0, 0], [0, 0, 1], [0, 0, 1]], ["SG1", "SG2", "SG3"])
     assert sorted(rebuilt, key=str) == sorted(records, key=str)
-    fig = confusion_figure([[5, 1], [0, 0]], ["SG1", "SG2"], "test")
-    assert len(fig.axes[0].texts) == 4
+    fig = confusion_figure({"C": [[5, 1], [0, 0]], "D": [[3, 0], [1, 2]], "all": [[8, 1], [1, 2]]}, ["SG1", "SG2"], "test")
+    assert [ax.get_title() for ax in fig.axes[:3]] == ["C: 83.3 %", "D: 83.3 %", "all: 83.3 %"]
+    assert [len(ax.texts) for ax in fig.axes[:3]] == [2, 3, 4]  # zero counts are left blank
+
+
+def test_mcnemar_counts_discordant_pairs_only():
+    a = [True, True, True, False, True, False]
+    b = [True, False, False, False, True, True]
+    assert mcnemar(a, b) == {"a_only": 2, "b_only": 1, "p": 1.0}
+    assert mcnemar([True] * 3, [True] * 3)["p"] == 1.0
+    assert mcnemar([True] * 12, [False] * 12)["p"] < 0.001

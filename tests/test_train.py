@@ -59,7 +59,9 @@ def test_eval_table2_and_leave_subject_out(ws):
                 assert c["n"] == (4 if s in "AB" else 8) * (8 if kind == "sg" else 4)  # A, B: even repetitions only
     assert result["composed"]["mlp"]["C"]["n"] == 4
     metrics = json.loads((ws / "artifacts/reports/metrics.json").read_text())
-    assert "sg.mlp.C.accuracy" in metrics
+    assert "sg.mlp.C.accuracy" in metrics and "dg.mlp_vs_svm.p" in metrics
+    paired = result["paired"]["sg"]["unseen"]  # only C is unseen: the pooled test is C's
+    assert paired == result["paired"]["sg"]["C"] and 0 <= paired["p"] <= 1
     md = (ws / "artifacts/reports/eval.md").read_text()
     assert "| paper | 99.0 | 98.5 |" in md
     assert (ws / "artifacts/reports/confusion/eval-sg-mlp.png").stat().st_size > 1000

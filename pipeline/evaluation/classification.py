@@ -6,7 +6,7 @@ so no sample is both; the other subjects are tested on every repetition. Early s
 holds out part of the *training* samples (the paper's validation set included the test
 subjects; hri's does not). ``leave_subject_out`` trains on all other subjects for each one.
 The baselines (random forest for SGs, 1-NN DTW and MiniRocket for DGs) run in the same
-call on the same split.
+call on the same split, and MLP and SVM are compared sample by sample (exact McNemar).
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.datasets import Dataset
-from pipeline.evaluation.metrics import cell, composed_accuracy
+from pipeline.evaluation.metrics import cell, composed_accuracy, mcnemar
 from pipeline.training import BASELINES, METHODS, Head, TrainParams, fit_head, labels, select
 
 Composed = dict[str, tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]]  # subject -> (dg_x, sg_x, pairs)
@@ -28,10 +28,22 @@ def _methods(kind: str, baselines: bool) -> tuple[str, ...]:
     return METHODS + (BASELINES[kind] if baselines else ())
 
 
-def _test(head: Head, x: np.ndarray, y: np.ndarray, all_labels: list[str]) -> dict[str, Any]:
+def _test(head: Head, x: np.ndarray, y: np.ndarray, all_labels: list[str]) -> tuple[dict[str, Any], np.ndarray]:
+    """The cell's scores and which samples the head got right."""
     t = time.perf_counter()
     pred = head.predict(x)
-    return cell(list(y), list(pred), all_labels, head.fit_seconds, time.perf_counter() - t)
+    return cell(list(y), list(pred), all_labels, head.fit_seconds, time.perf_counter() - t), pred == y
+
+
+def _paired(right: dict[str, dict[str, np.ndarray]], unseen: set[str]) -> dict[str, Any]:
+    """MLP against SVM (exact McNemar) per subject and pooled over the subjects not trained on."""
+    mlp, svm = right.get("mlp", {}), right.get("svm", {})
+    subjects = [s for s in mlp if s in svm]
+    out = {s: mcnemar(mlp[s], svm[s]) for s in subjects}
+    pooled = [s for s in subjects if s in unseen]
+    if pooled:
+        out["unseen"] = mcnemar(np.concatenate([mlp[s] for s in pooled]), np.concatenate([svm[s] for s in pooled]))
+    return out
 
 
 def _composed(heads: dict[tuple[str, str], Head], data: tuple, method: str) -> dict[str, Any] | None:
@@ -47,9 +59,13 @@ def run(sg: Dataset, dg: Dataset, splits: Sequence[tuple[str, list[str] | None, 
         on_progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Each split is (test subject, training subjects, training parity, test parity)."""
     cells: dict[str, dict[str, dict[str, Any]]] = {"sg": {}, "dg": {}}
+    right: dict[str, dict[str, dict[str, np.ndarray]]] = {"sg": {}, "dg": {}}
+    unseen: set[str] = set()
     comp: dict[str, dict[str, Any]] = {}
     cache: dict[tuple, Head] = {}
     for subject, train_subjects, train_parity, test_parity in splits:
+        if subject not in (train_subjects or ()):
+            unseen.add(subject)
         heads: dict[tuple[str, str], Head] = {}
         for kind, ds in (("sg", sg), ("dg", dg)):
             y_all = labels(ds)
@@ -64,7 +80,8 @@ def run(sg: Dataset, dg: Dataset, splits: Sequence[tuple[str, list[str] | None, 
                     cache[key] = fit_head(kind, method, ds.x[train], y_all[train], params, ds.meta.get("eta", 42))
                 heads[(kind, method)] = cache[key]
                 if test.any():
-                    cells[kind].setdefault(method, {})[subject] = _test(cache[key], ds.x[test], y_all[test], names)
+                    cells[kind].setdefault(method, {})[subject], right[kind].setdefault(method, {})[subject] = _test(
+                        cache[key], ds.x[test], y_all[test], names)
         if composed and subject in composed:
             for method in METHODS:
                 acc = _composed(heads, composed[subject], method)
@@ -72,7 +89,8 @@ def run(sg: Dataset, dg: Dataset, splits: Sequence[tuple[str, list[str] | None, 
                     comp.setdefault(method, {})[subject] = acc
         if on_progress:
             on_progress(f"tested {subject}")
-    return {"cells": cells, "composed": comp, "params": vars(params)}
+    return {"cells": cells, "composed": comp, "paired": {k: _paired(r, unseen) for k, r in right.items()},
+            "params": vars(params)}
 
 
 def table2(sg: Dataset, dg: Dataset, train: Sequence[str] = ("A", "B"), subjects: Sequence[str] | None = None,

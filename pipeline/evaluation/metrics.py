@@ -71,3 +71,17 @@ def composed_accuracy(pairs_true: Sequence[tuple[Hashable, Hashable]],
     correct = sum(d and s for d, s in zip(dg, sg))
     return {"accuracy": _ratio(correct, n), "n": n, "correct": correct, "wilson": list(wilson(correct, n)),
             "dg_accuracy": _ratio(sum(dg), n), "sg_accuracy": _ratio(sum(sg), n)}
+
+
+def mcnemar(a_right: Sequence[bool], b_right: Sequence[bool]) -> dict[str, Any]:
+    """Exact McNemar test of two classifiers on the same samples.
+
+    Counts the samples only ``a`` gets right and only ``b`` gets right; the two-sided p-value
+    is that of the binomial test of those discordant counts against 1/2.
+    """
+    from scipy.stats import binomtest
+
+    a, b = np.asarray(a_right, bool), np.asarray(b_right, bool)
+    a_only, b_only = int((a & ~b).sum()), int((~a & b).sum())
+    p = binomtest(a_only, a_only + b_only).pvalue if a_only + b_only else 1.0
+    return {"a_only": a_only, "b_only": b_only, "p": float(p)}

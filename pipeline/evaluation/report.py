@@ -5,6 +5,7 @@
     {"mode": "table2" | "leave-subject-out", "train_subjects": [...] | "all others", "subjects": [...],
      "cells": {head: {method: {subject: metrics.cell(...)}}},        # head: "sg" | "dg"
      "composed": {method: {subject: metrics.composed_accuracy(...)}}, # optional
+     "paired": {head: {subject | "unseen": metrics.mcnemar(mlp, svm)}}, # optional
      "notes": [...]}
 
 Means over subjects are unweighted (every subject counts once, as in the paper's table);
@@ -40,7 +41,8 @@ def _train(result: dict[str, Any]) -> list[str]:
     return [] if isinstance(train, str) else list(train)
 
 
-def _row(head: str, method: str) -> str:
+def row_name(head: str, method: str) -> str:
+    """A head and method as the report's rows name them, e.g. ``SG MLP``."""
     return f"{head.upper()} {_NAMES.get(method, method.upper())}"
 
 
@@ -102,7 +104,7 @@ def markdown(result: dict[str, Any]) -> str:
     for head, methods in result["cells"].items():
         for method, cells in methods.items():
             acc = {s: 100 * c["accuracy"] for s, c in cells.items()}
-            rows.append((_row(head, method), {s: _accuracy(c) for s, c in cells.items()}, _means(acc, train)))
+            rows.append((row_name(head, method), {s: _accuracy(c) for s, c in cells.items()}, _means(acc, train)))
             if table2 and rows[-1][0] in PAPER_TABLE2:
                 rows.append(_paper_row(rows[-1][0], subjects, train))
     lines += _table("Accuracy", subjects, rows)
@@ -110,11 +112,12 @@ def markdown(result: dict[str, Any]) -> str:
         lines += _table("Paper's Table 2 (trained on A+B, for reference)", subjects,
                         [_paper_row(name, subjects, ["A", "B"], name) for name in PAPER_TABLE2])
 
+    lines += _paired(result.get("paired", {}))
     lines += ["## Timing", "", "| | fit [s] (mean over models) | inference [ms / sample] | test samples |", "|---|---|---|---|"]
     for head, methods in result["cells"].items():
         for method, cells in methods.items():
             fit, ms = _timing(cells)
-            lines.append(f"| {_row(head, method)} | {fit:.2f} | {ms:.3f} | {sum(c['n'] for c in cells.values())} |")
+            lines.append(f"| {row_name(head, method)} | {fit:.2f} | {ms:.3f} | {sum(c['n'] for c in cells.values())} |")
     lines.append("")
 
     if result.get("composed"):
@@ -130,8 +133,24 @@ def markdown(result: dict[str, Any]) -> str:
         for method, cells in methods.items():
             labels = next(iter(cells.values()))["labels"]
             pairs = confused_pairs(np.sum([c["confusion"] for c in cells.values()], axis=0), labels)
-            lines.append(f"- {_row(head, method)}: " + (", ".join(f"{t} → {p}: {k}" for t, p, k in pairs) or "none"))
+            lines.append(f"- {row_name(head, method)}: " + (", ".join(f"{t} → {p}: {k}" for t, p, k in pairs) or "none"))
     return "\n".join(lines + [""])
+
+
+def _paired(paired: dict[str, dict[str, dict[str, Any]]]) -> list[str]:
+    """MLP against SVM on the same samples: who alone got how many right, and McNemar's p."""
+    columns = list(dict.fromkeys(k for by_subject in paired.values() for k in by_subject))
+    if not columns:
+        return []
+    show = lambda c: f"{c['a_only']} / {c['b_only']} <sub>p {c['p']:.2g}</sub>" if c else ""  # noqa: E731
+    lines = ["## MLP against SVM, sample by sample", "",
+             "Samples only the MLP / only the SVM classified right, and the exact McNemar p-value "
+             "(small p: the difference is not chance); `unseen` pools the subjects not trained on.", "",
+             "| | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
+    for head, by_subject in paired.items():
+        if by_subject:
+            lines.append(f"| {head.upper()} | " + " | ".join(show(by_subject.get(k)) for k in columns) + " |")
+    return lines + [""]
 
 
 def metrics_json(result: dict[str, Any]) -> dict[str, float]:
@@ -145,6 +164,11 @@ def metrics_json(result: dict[str, Any]) -> dict[str, float]:
                                                              _train(result)).items()}
         if not key.startswith("composed."):
             out[f"{key}.fit_s"], out[f"{key}.per_sample_ms"] = _timing(cells)
+    for head, by_subject in result.get("paired", {}).items():
+        if "unseen" in by_subject:
+            c = by_subject["unseen"]
+            out |= {f"{head}.mlp_vs_svm.mlp_only": c["a_only"], f"{head}.mlp_vs_svm.svm_only": c["b_only"],
+                    f"{head}.mlp_vs_svm.p": c["p"]}
     return out
 
 
@@ -159,23 +183,36 @@ def confusion_records_from_matrix(matrix: Sequence[Sequence[int]], labels: Seque
             for (i, j), count in np.ndenumerate(np.asarray(matrix, dtype=int)) for _ in range(count)]
 
 
-def confusion_figure(matrix: Sequence[Sequence[int]], labels: Sequence[str], title: str):
-    """Confusion matrix: colour = share of the true class (row), text = count."""
+def confusion_figure(matrices: dict[str, Sequence[Sequence[int]]], labels: Sequence[str], title: str):
+    """One confusion matrix per panel (e.g. per tested subject, then all of them summed).
+
+    Colour = share of the true class (row), text = count.
+    """
     from pipeline.plots import pyplot
 
-    cm = np.asarray(matrix, dtype=int)
-    rows = cm.sum(axis=1, keepdims=True)
-    share = np.divide(cm, rows, out=np.zeros(cm.shape), where=rows > 0)
-    size = 1.5 + 0.55 * len(labels)
-    fig, ax = pyplot().subplots(figsize=(size + 1, size))
-    image = ax.imshow(share, cmap="Blues", vmin=0, vmax=1)
-    for (i, j), count in np.ndenumerate(cm):
-        ax.text(j, i, str(count), ha="center", va="center", fontsize=8, color="white" if share[i, j] > 0.5 else "black")
-    ax.set_xticks(range(len(labels)), labels, rotation=45, ha="right")
-    ax.set_yticks(range(len(labels)), labels)
-    ax.set_xlabel("predicted")
-    ax.set_ylabel("true")
-    ax.set_title(title)
-    fig.colorbar(image, ax=ax, label="share of true class")
-    fig.tight_layout()
+    n = len(matrices)
+    cols = min(n, 4)
+    rows = -(-n // cols)
+    size = 1.2 + 0.45 * len(labels)
+    fig, axes = pyplot().subplots(rows, cols, figsize=(size * cols + 1.2, size * rows + 0.8), squeeze=False,
+                                  layout="constrained")
+    for ax, (name, matrix) in zip(axes.flat, matrices.items()):
+        cm = np.asarray(matrix, dtype=int)
+        totals = cm.sum(axis=1, keepdims=True)
+        share = np.divide(cm, totals, out=np.zeros(cm.shape), where=totals > 0)
+        image = ax.imshow(share, cmap="Blues", vmin=0, vmax=1)
+        for (i, j), count in np.ndenumerate(cm):
+            if count:
+                ax.text(j, i, str(count), ha="center", va="center", fontsize=7,
+                        color="white" if share[i, j] > 0.5 else "black")
+        ax.set_xticks(range(len(labels)), labels, rotation=45, ha="right", fontsize=7)
+        ax.set_yticks(range(len(labels)), labels, fontsize=7)
+        accuracy = np.trace(cm) / cm.sum() if cm.sum() else 0.0
+        ax.set_title(f"{name}: {100 * accuracy:.1f} %", fontsize=9)
+    for ax in axes.flat[n:]:
+        ax.axis("off")
+    fig.supxlabel("predicted")
+    fig.supylabel("true")
+    fig.suptitle(title)
+    fig.colorbar(image, ax=axes, label="share of true class", shrink=0.8)
     return fig
