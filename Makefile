@@ -41,7 +41,11 @@ demo: install
 	# classifiers (section 4.4): train on the experts, Table 2 on A-G
 	$(BIN)/hri train --subjects A,B
 	$(BIN)/hri eval --train A,B
-	@echo "demo done: sessions in recordings/, plots in artifacts/plots/, Table 1 in artifacts/reports/segmentation.md, datasets in artifacts/datasets/, Table 2 in artifacts/reports/eval.md"
+	# the bundle for the cell PC (section 3): one ONNX file, verified before use
+	$(BIN)/hri export
+	$(BIN)/hri bundle inspect $$(ls -t artifacts/bundles/*.onnx | head -1)
+	$(BIN)/hri bundle verify $$(ls -t artifacts/bundles/*.onnx | head -1)
+	@echo "demo done: sessions in recordings/, plots in artifacts/plots/, Table 1 in artifacts/reports/segmentation.md, datasets in artifacts/datasets/, Table 2 in artifacts/reports/eval.md, the bundle in artifacts/bundles/"
 
 test: install
 	$(BIN)/python -m pytest -p no:cacheprovider

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from cli import common, dataset, plot, record, recordings, segmentation, train
+from cli import bundle, common, dataset, plot, record, recordings, segmentation, train
 
 app = typer.Typer(
     name="hri",
@@ -35,6 +35,8 @@ eval_app = typer.Typer(help="Table 2 (classifiers), or a subcommand: segmentatio
 eval_app.callback(invoke_without_command=True)(train.eval_cmd)
 eval_app.command("segmentation")(segmentation.eval_segmentation)
 app.add_typer(eval_app, name="eval", help="Evaluations: Table 2 (classifiers); segmentation (Table 1).")
+app.command("export", short_help="Write a versioned ONNX bundle of the trained heads.")(bundle.export_cmd)
+app.add_typer(bundle.app, name="bundle", help="Inspect and verify bundles.")
 app.add_typer(plot.app, name="plot", help="Plots a person can look at: recordings, segments, gestures.")
 
 

@@ -211,3 +211,23 @@ def simulate(path: str | Path, subject: str, protocol="segmentation", seed: int 
     with RecordingWriter(path, src.layout, {"subject": subject, "protocol": proto.name}, wall_clock=False) as w:
         record_session(src, proto, w)
     return Path(path)
+
+
+GESTURE_LABELS = [f"SG{i}" for i in range(1, 9)] + [f"DG{i}" for i in range(1, 5)]
+
+
+@pytest.fixture(scope="session")
+def gesture_workspace(tmp_path_factory) -> Path:
+    """A workspace with small gesture sessions of A, B and C and their datasets (built once per run).
+    Tests that write into it copy it first."""
+    from pipeline.protocol import expand
+
+    root = tmp_path_factory.mktemp("gestures")
+    proto = expand({"name": "small", "seed": 0, "sections": [
+        {"gestures": {"labels": GESTURE_LABELS, "repetitions": 8, "sg_s": 3.0, "dg_s": 5.0, "rest_s": 1.0}},
+        {"composed": {"sequences": [["DG1", "SG2"], ["DG3", "SG7"]], "repetitions": 4, "step_s": 12}}]})
+    for subject in ("A", "B", "C"):
+        simulate(root / "recordings" / subject / "20260105T090000Z.mcap", subject, proto)
+    code, _, err = run_hri("dataset", "build", "--subjects", "A,B,C", cwd=root, timeout=120)
+    assert code == 0, err
+    return root

@@ -1,30 +1,21 @@
 """hri train and hri eval: heads stored without pickle, Table 2 and leave-subject-out reports."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
-from conftest import run_hri, simulate
+from conftest import run_hri
 
 from pipeline import datasets
 from pipeline.errors import UserError
 from pipeline.models import store
-from pipeline.protocol import expand
 from pipeline.training import TrainParams, fit_head, labels, select
 
-LABELS = [f"SG{i}" for i in range(1, 9)] + [f"DG{i}" for i in range(1, 5)]
-
-
 @pytest.fixture(scope="module")
-def ws(tmp_path_factory):
-    root = tmp_path_factory.mktemp("ws")
-    proto = expand({"name": "small", "seed": 0, "sections": [
-        {"gestures": {"labels": LABELS, "repetitions": 8, "sg_s": 3.0, "dg_s": 5.0, "rest_s": 1.0}},
-        {"composed": {"sequences": [["DG1", "SG2"], ["DG3", "SG7"]], "repetitions": 4, "step_s": 12}}]})
-    for subject in ("A", "B", "C"):
-        simulate(root / "recordings" / subject / "20260105T090000Z.mcap", subject, proto)
-    code, _, err = run_hri("dataset", "build", "--subjects", "A,B,C", cwd=root, timeout=120)
-    assert code == 0, err
+def ws(gesture_workspace, tmp_path_factory):
+    root = tmp_path_factory.mktemp("ws") / "ws"
+    shutil.copytree(gesture_workspace, root)
     return root
 
 

@@ -38,6 +38,8 @@ def save(heads: list[Head], folder: str | Path, record: dict[str, Any]) -> Path:
         entry = {"kind": h.kind, "method": h.method, "classes": h.classes.tolist(), "fit_seconds": h.fit_seconds}
         if h.method == "mlp":
             entry.update(n_iter=h.model.n_iter_, best_iter=h.model.best_iter_, history=h.model.history_)
+        else:
+            entry["onnx_max_diff"] = h.model.onnx_max_diff_  # against scikit-learn, on the support vectors
         entries.append(entry)
     return write_json(folder / TRAINING, {**record, "heads": entries})
 

@@ -75,9 +75,12 @@ class GestureSVM(ArgmaxClassifier):
         svc = self._fitted()
         return svc.predict_proba(check_samples(X, self.n_features_in_))
 
-    def to_onnx(self) -> bytes:
+    def to_onnx(self, tolerance: float = 1e-5) -> bytes:
         """The fitted SVC as ONNX: float32 input ``features`` (n, d); outputs ``label`` (int64 index into
-        ``classes_``, libsvm's vote) and ``probabilities`` (n, k) float32, run by :class:`OnnxClassifier`."""
+        ``classes_``, libsvm's vote) and ``probabilities`` (n, k) float32, run by :class:`OnnxClassifier`.
+
+        Checked before it is returned: on the support vectors, ONNX Runtime's probabilities must
+        match scikit-learn's within ``tolerance`` with the same argmax (UserError otherwise)."""
         from skl2onnx import to_onnx
         from skl2onnx.common.data_types import FloatTensorType
 
@@ -87,7 +90,14 @@ class GestureSVM(ArgmaxClassifier):
             warnings.filterwarnings("ignore", "Attribute `prob[AB]_` was deprecated", FutureWarning)
             model = to_onnx(svc, initial_types=[("features", FloatTensorType([None, self.n_features_in_]))],
                             options={id(svc): {"zipmap": False}}, target_opset=OPSET)
-        return model.SerializeToString()
+        data = model.SerializeToString()
+        x = svc.support_vectors_
+        want, got = svc.predict_proba(x), OnnxClassifier(data, self.classes_).predict_proba(x)
+        self.onnx_max_diff_ = float(np.abs(got - want).max())
+        if self.onnx_max_diff_ > tolerance or (got.argmax(axis=1) != want.argmax(axis=1)).any():
+            raise UserError(f"the SVM's ONNX form differs from scikit-learn by {self.onnx_max_diff_:.2e} "
+                            f"(limit {tolerance:g}) on its support vectors")
+        return data
 
 
 class OnnxClassifier(ArgmaxClassifier):
@@ -99,6 +109,7 @@ class OnnxClassifier(ArgmaxClassifier):
         import onnxruntime as ort
 
         self.classes_ = np.asarray(classes)
+        self.model_bytes = model_bytes
         try:
             self.session = ort.InferenceSession(model_bytes, providers=["CPUExecutionProvider"])
         except Exception as exc:  # noqa: BLE001 - onnxruntime's errors derive from Exception only

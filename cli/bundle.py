@@ -1,0 +1,141 @@
+"""``hri export`` and ``hri bundle inspect|verify``: the versioned ONNX bundle."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from cli.common import console, workspace
+from pipeline.errors import UserError
+
+app = typer.Typer(help="Inspect and verify bundles.", no_args_is_help=True)
+
+
+def export_cmd(
+    models: Path | None = typer.Option(None, "--models", help="Trained models (default: artifacts/models)."),
+    model: str = typer.Option("mlp", "--model", help="Which heads go in: mlp (the paper's) or svm."),
+    version: str | None = typer.Option(None, "--version", help="Semantic version X.Y.Z (default: the newest bundle's, "
+                                       "bumped: patch if labels, inputs, layout and features are unchanged, else minor)."),
+    calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds to ship "
+                                            "(default: the calibration the datasets were segmented with, else experts.json)."),
+) -> None:
+    """Write artifacts/bundles/hri-<version>.onnx: both heads in one ONNX graph, with its manifest.
+
+    Scaling is inside the graph (raw feature vectors in, probabilities out). The manifest
+    (metadata_props["hri.manifest"]) holds the labels, layout, feature spec, segmentation
+    defaults, training subjects and dataset hashes, evaluation metrics, versions, reference
+    outputs and a content hash. Export fails if ONNX Runtime and torch / scikit-learn
+    disagree on a held-out sample by more than 1e-5 or in any decision.
+
+    Example: hri export --model mlp --version 1.0.0
+    """
+    from cli.segmentation import calibration_path, load_calibration
+    from cli.train import _datasets
+    from pipeline.bundle import export
+    from pipeline.fileio import sha256_file
+    from pipeline.models import store
+    from pipeline.training import labels, select
+
+    ws = workspace()
+    if model not in ("mlp", "svm"):
+        raise UserError(f"--model must be mlp or svm, got {model!r}")
+    heads, record = store.load(models or ws.artifacts / "models")
+    missing = [k for k in ("sg", "dg") if (k, model) not in heads]
+    if missing:
+        raise UserError(f"no trained {model} head for {', '.join(m.upper() for m in missing)} (run hri train --model {model})")
+    sg, dg = _datasets(ws)
+    for kind in ("sg", "dg"):
+        now = sha256_file(ws.artifacts / "datasets" / f"{kind}.parquet")
+        if record.get("datasets", {}).get(kind) != now:
+            raise UserError(f"artifacts/datasets/{kind}.parquet changed since the models were trained; run hri train again")
+    held_out, notes = {}, []
+    for kind, ds in (("sg", sg), ("dg", dg)):
+        rows = ~select(ds, record["subjects"])
+        if not rows.any():
+            rows = ~rows
+            notes.append(f"{kind}: no subject besides the training subjects; parity checked on the training samples")
+        held_out[kind] = (ds.x[rows], labels(ds)[rows])
+    if calibration is None:
+        used = sorted(set(sg.columns.get("calibration", [])))
+        for name in used[:1] + ["experts"]:
+            if calibration_path(ws, name).is_file():
+                calibration = calibration_path(ws, name)
+                break
+    cal = load_calibration(calibration) if calibration else None
+    metrics_path = ws.artifacts / "reports" / "metrics.json"
+    metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None
+    info = {
+        "layout": sg.meta["layout"], "feature_spec": {**sg.meta["spec"], "eta": dg.meta["eta"]},
+        "segmentation": export.segmentation_info(cal, sha256_file(calibration) if calibration else None),
+        "training": {"subjects": record["subjects"], "params": record["params"], "datasets": record["datasets"],
+                     "dataset_mode": sg.meta["mode"], "notes": notes},
+        "evaluation": export.evaluation_info(metrics, model),
+        "producer": export.producer_versions(),
+    }
+    path, manifest = export.write(ws.artifacts / "bundles", {k: heads[(k, model)] for k in ("sg", "dg")}, held_out, info, version)
+    for kind, p in manifest["parity"].items():
+        console.print(f"{kind.upper()} {model}: ONNX Runtime = {'torch' if model == 'mlp' else 'scikit-learn'} on "
+                      f"{p['samples']} held-out samples (max |Δp| {p['max_abs_diff']:.1e}, same decisions)")
+    if cal is None:
+        console.print("no calibration shipped: hri deploy will need --calibration")
+    console.print(f"bundle {manifest['version']}, {path.stat().st_size / 1024:.0f} KiB, sha256 {manifest['content_sha256'][:16]}…")
+    print(path)
+
+
+@app.command("inspect")
+def inspect_cmd(
+    path: Path = typer.Argument(..., help="A bundle file (hri-<version>.onnx)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the whole manifest as JSON."),
+) -> None:
+    """Show what a bundle holds: version, heads, layout, features, segmentation, training, metrics.
+
+    Example: hri bundle inspect artifacts/bundles/hri-1.0.0.onnx
+    """
+    from pipeline.bundle.load import read_manifest
+
+    m = read_manifest(path)
+    if as_json:
+        print(json.dumps(m, indent=2))
+        return
+    table = Table(show_header=False, title=f"{path}: hri bundle {m['version']} (format {m['format_version']})")
+    table.add_column(style="bold")
+    table.add_column()
+    for kind in ("sg", "dg"):
+        h = m["heads"][kind]
+        table.add_row(f"{kind.upper()} head", f"{h['method']}, {h['n_features']} features -> {len(h['labels'])} classes: "
+                      f"{', '.join(h['labels'])}")
+    layout = m["layout"]
+    table.add_row("layout", f"{layout.get('name')}: {', '.join(layout.get('sites', {}))} at {layout.get('rate_hz')} Hz")
+    spec = m["feature_spec"]
+    table.add_row("features", f"SG {'+'.join(spec.get('sg', []))}; DG {spec.get('dg')} resampled to eta' = {spec.get('eta')} frames")
+    seg = m.get("segmentation", {})
+    table.add_row("segmentation", f"w {seg.get('w')}, k_s {seg.get('k_s')}, thresholds "
+                  + (f"of {seg['calibration']} ({len(seg['thresholds'])} features)" if seg.get("thresholds") else "none (deploy needs --calibration)"))
+    tr = m.get("training", {})
+    table.add_row("training", f"subjects {','.join(tr.get('subjects', []))}; datasets "
+                  + ", ".join(f"{k} {v[:12]}…" for k, v in tr.get("datasets", {}).items()))
+    means = {k: v for k, v in m.get("evaluation", {}).items() if k.endswith("mean_accuracy")}
+    table.add_row("evaluation", ", ".join(f"{k} {100 * v:.1f} %" for k, v in means.items()) or "none (hri eval before export)")
+    table.add_row("parity", ", ".join(f"{k.upper()} {p['max_abs_diff']:.1e} on {p['samples']}" for k, p in m.get("parity", {}).items()))
+    table.add_row("producer", ", ".join(f"{k} {v}" for k, v in m.get("producer", {}).items()))
+    table.add_row("content sha256", m["content_sha256"])
+    console.print(table)
+
+
+@app.command("verify")
+def verify_cmd(path: Path = typer.Argument(..., help="A bundle file (hri-<version>.onnx).")) -> None:
+    """Check a bundle before use: content hash, format version, reference outputs reproduced.
+
+    Exit code 0 when all hold; otherwise one line saying which failed, and exit code 1.
+
+    Example: hri bundle verify artifacts/bundles/hri-1.0.0.onnx
+    """
+    from pipeline.bundle.load import load
+
+    bundle = load(path)
+    diffs = bundle.verify()
+    console.print(f"{path}: ok (hri bundle {bundle.version}, format {bundle.manifest['format_version']}, content hash matches, "
+                  "reference outputs reproduced: " + ", ".join(f"{k.upper()} max |Δp| {v:.1e}" for k, v in diffs.items()) + ")")

@@ -1,0 +1,234 @@
+"""Build a bundle from trained heads: one ONNX graph with both heads, scaling inside.
+
+Each head becomes a graph from float32 ``<kind>_features`` (n, d) to float32
+``<kind>_probabilities`` (n, k): the [-1, 1] scaling (eq. 14-15) as Mul and Add, then the
+network through torch's exporter (softmax included) or the stored skl2onnx SVM graph (its
+probability tensor; libsvm's vote output is dropped: the decision rule is the argmax of the
+probabilities, offline and live). Before the bundle is written, ONNX Runtime's outputs, run
+as the runtime runs them, are compared with the heads' own (torch, or the SVM as converted
+right after fitting, see :func:`pipeline.models.svm.GestureSVM.to_onnx`) on held-out samples.
+"""
+
+from __future__ import annotations
+
+import copy
+import io
+import logging
+import warnings
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import onnx
+from onnx import compose, helper, numpy_helper
+
+from pipeline.bundle import manifest as mf
+from pipeline.errors import UserError
+from pipeline.training import Head
+
+#: The ai.onnx opset of every head graph (torch's exporter and skl2onnx both produce it).
+OPSET = 21
+#: Largest allowed difference between a bundle's probabilities and its heads' own.
+PARITY_TOLERANCE = 1e-5
+#: Reference samples per class kept in the manifest for ``hri bundle verify``.
+REFERENCES_PER_CLASS = 1
+
+
+def _scaling(head: Head, dtype: type = np.float32) -> tuple[np.ndarray, np.ndarray]:
+    """eq. 14 as x * scale + shift; a feature constant in training maps to 0."""
+    lo, hi = head.scaler.min_, head.scaler.max_
+    span = hi - lo
+    ok = span > 0
+    scale = np.where(ok, 2.0 / np.where(ok, span, 1.0), 0.0)
+    shift = np.where(ok, -(hi + lo) / np.where(ok, span, 1.0), 0.0)
+    return scale.astype(dtype), shift.astype(dtype)
+
+
+def _mlp_graph(head: Head) -> onnx.ModelProto:
+    import torch
+
+    scale, shift = _scaling(head, np.float64)
+
+    class Scaled(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.register_buffer("scale", torch.from_numpy(scale))
+            self.register_buffer("shift", torch.from_numpy(shift))
+            self.net = copy.deepcopy(head.model.network_)
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            # float64 inside, as trained: float32 logits alone drift by ~1e-5 in probability
+            return torch.softmax(self.net(x.double() * self.scale + self.shift), dim=1).float()
+
+    module = Scaled().eval()
+    example = torch.zeros(2, len(scale), dtype=torch.float32)
+    with warnings.catch_warnings(), _quiet_torch():
+        warnings.simplefilter("ignore")
+        program = torch.onnx.export(module, (example,), dynamo=True, input_names=["features"],
+                                    output_names=["probabilities"], dynamic_shapes=({0: torch.export.Dim("n")},),
+                                    opset_version=OPSET, external_data=False, verbose=False, report=False)
+    return program.model_proto
+
+
+class _quiet_torch:
+    """Silence the exporter's logging (it reports every optimisation pass at WARNING)."""
+
+    def __enter__(self) -> None:
+        self.levels = {name: logging.getLogger(name).level for name in ("torch", "onnxscript")}
+        for name in self.levels:
+            logging.getLogger(name).setLevel(logging.ERROR)
+
+    def __exit__(self, *exc: Any) -> None:
+        for name, level in self.levels.items():
+            logging.getLogger(name).setLevel(level)
+
+
+def _svm_graph(head: Head) -> onnx.ModelProto:
+    stored = getattr(head.model, "model_bytes", None)  # a stored head is ONNX already; a fresh one converts
+    model = onnx.load_from_string(stored if stored is not None else head.model.to_onnx())
+    graph = model.graph
+    for node in graph.node:
+        node.input[:] = ["scaled" if name == "features" else name for name in node.input]
+    scale, shift = _scaling(head)
+    graph.initializer.extend([numpy_helper.from_array(scale, "scale"), numpy_helper.from_array(shift, "shift")])
+    graph.node.insert(0, helper.make_node("Add", ["multiplied", "shift"], ["scaled"], name="scale_shift"))
+    graph.node.insert(0, helper.make_node("Mul", ["features", "scale"], ["multiplied"], name="scale_mul"))
+    keep = [o for o in graph.output if o.name == "probabilities"]
+    del graph.output[:]
+    graph.output.extend(keep)
+    return model
+
+
+def head_graph(head: Head) -> onnx.ModelProto:
+    """One head as ONNX: float32 ``features`` (n, d) -> float32 ``probabilities`` (n, k)."""
+    if head.method == "mlp":
+        return _mlp_graph(head)
+    if head.method == "svm":
+        return _svm_graph(head)
+    raise UserError(f"{head.method} heads cannot go into a bundle (only mlp and svm)")
+
+
+def combine(graphs: Mapping[str, onnx.ModelProto]) -> onnx.ModelProto:
+    """The heads side by side in one graph, every name prefixed with ``<kind>_``."""
+    nodes, inputs, outputs, inits, opsets = [], [], [], [], {}
+    for kind, model in graphs.items():
+        model = compose.add_prefix(model, f"{kind}_")
+        nodes += model.graph.node
+        inputs += model.graph.input
+        outputs += model.graph.output
+        inits += model.graph.initializer
+        for o in model.opset_import:
+            opsets[o.domain] = max(opsets.get(o.domain, 0), o.version)
+    graph = helper.make_graph(nodes, "hri", inputs, outputs, inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid(d, v) for d, v in sorted(opsets.items())],
+                              ir_version=max(m.ir_version for m in graphs.values()))
+    onnx.checker.check_model(model, full_check=True)
+    return model
+
+
+def _references(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Indices of the first ``REFERENCES_PER_CLASS`` samples of each class."""
+    return np.sort(np.concatenate([np.flatnonzero(y == c)[:REFERENCES_PER_CLASS] for c in np.unique(y)]))
+
+
+def build(heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np.ndarray]],
+          info: dict[str, Any], version: str) -> tuple[bytes, dict[str, Any]]:
+    """The bundle's bytes and manifest.
+
+    ``heads`` and ``held_out`` (samples, labels) are keyed by ``sg`` and ``dg``; ``info`` holds
+    the manifest's descriptive fields (layout, feature_spec, segmentation, training, metrics,
+    producer). Refuses (UserError) when ONNX Runtime and the heads disagree on a held-out sample.
+    """
+    from pipeline.bundle.load import head_sessions
+
+    if set(heads) != set(mf.KINDS):
+        raise UserError(f"a bundle needs an SG and a DG head, got {', '.join(heads) or 'none'}")
+    model = combine({kind: head_graph(heads[kind]) for kind in mf.KINDS})
+    sessions = head_sessions(model, "the new bundle")  # exactly what the runtime will run
+    parity, reference, head_info = {}, {}, {}
+    for kind in mf.KINDS:
+        head, (x, y) = heads[kind], held_out[kind]
+        x32 = np.asarray(x, dtype=np.float32)
+        got = sessions[kind].run(None, {f"{kind}_features": x32})[0]
+        want = head.predict_proba(x32.astype(np.float64))
+        diff = float(np.abs(got - want).max()) if len(x) else 0.0
+        flips = int((got.argmax(axis=1) != want.argmax(axis=1)).sum())
+        if diff > PARITY_TOLERANCE or flips:
+            raise UserError(f"export refused: the {kind.upper()} {head.method} head differs in ONNX Runtime by up to "
+                            f"{diff:.2e} (limit {PARITY_TOLERANCE:g}) with {flips} different decisions on {len(x)} held-out samples")
+        parity[kind] = {"samples": int(len(x)), "max_abs_diff": diff, "argmax_equal": True}
+        idx = _references(x32, np.asarray(y))
+        reference[kind] = {"inputs": x32[idx].tolist(), "probabilities": got[idx].tolist()}
+        head_info[kind] = {"method": head.method, "labels": [str(c) for c in head.classes], "n_features": int(x32.shape[1]),
+                           "input": f"{kind}_features", "output": f"{kind}_probabilities"}
+    manifest = {"format": mf.FORMAT, "format_version": mf.FORMAT_VERSION, "version": version, "heads": head_info,
+                **info, "parity": parity, "reference": reference, mf.HASH_FIELD: ""}
+    model.model_version = mf.model_version(version)
+    model.producer_name = "hri"
+    model.producer_version = str(info.get("producer", {}).get("hri", ""))
+    model.doc_string = (f"hri gesture bundle {version}: SG ({head_info['sg']['method']}, {len(head_info['sg']['labels'])} classes) "
+                        f"and DG ({head_info['dg']['method']}, {len(head_info['dg']['labels'])} classes) heads; "
+                        f"raw feature vectors in, class probabilities out. Manifest in metadata_props['{mf.KEY}'].")
+    helper.set_model_props(model, {mf.KEY: mf.canonical(manifest)})
+    manifest[mf.HASH_FIELD] = mf.content_hash(model)
+    helper.set_model_props(model, {mf.KEY: mf.canonical(manifest)})
+    return model.SerializeToString(), manifest
+
+
+
+def producer_versions() -> dict[str, str]:
+    """Versions of what built the bundle (hri, Python and the numeric and ONNX stack)."""
+    import platform
+    from importlib import metadata
+
+    import pipeline
+
+    out = {"hri": pipeline.__version__, "python": platform.python_version()}
+    for dist in ("numpy", "torch", "scikit-learn", "skl2onnx", "onnx", "onnxruntime", "onnxscript"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+def segmentation_info(calibration: Any | None, sha256: str | None) -> dict[str, Any]:
+    """The runtime's segmentation defaults: w, k_s and, when known, the thresholds and whose they are."""
+    from pipeline.segmentation.session import MotionParams
+
+    if calibration is None:
+        params = MotionParams()
+        return {"w": params.w, "k_s": params.k_s, "thresholds": None, "calibration": None}
+    return {"w": calibration.params.w, "k_s": calibration.params.k_s,
+            "thresholds": dict(zip(calibration.features, calibration.thresholds)),
+            "calibration": calibration.subject, "calibration_error": calibration.error, "calibration_sha256": sha256}
+
+
+def evaluation_info(metrics: Mapping[str, float] | None, method: str) -> dict[str, float]:
+    """The evaluation figures of this method from ``metrics.json`` (``hri eval``), if any."""
+    if not metrics:
+        return {}
+    return {k: v for k, v in metrics.items()
+            if k.startswith((f"sg.{method}.", f"dg.{method}.", f"composed.{method}.")) or ".mlp_vs_svm." in k}
+
+
+def write(folder: Any, heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np.ndarray]],
+          info: dict[str, Any], version: str | None = None) -> tuple[Any, dict[str, Any]]:
+    """Build the bundle and write ``folder/hri-<version>.onnx``, never over an existing one.
+
+    Without ``version`` the newest bundle's version is bumped (see :func:`manifest.next_version`).
+    """
+    from pathlib import Path
+
+    from pipeline.bundle.load import read_manifest
+    from pipeline.fileio import write_new
+
+    folder = Path(folder)
+    if version is None:
+        draft = {"heads": {k: {"labels": [str(c) for c in h.classes], "n_features": int(len(h.scaler.min_))}
+                           for k, h in heads.items()}, "layout": info["layout"], "feature_spec": info["feature_spec"]}
+        version = mf.next_version(folder, draft, read_manifest)
+    mf.parse_version(version)
+    data, manifest = build(heads, held_out, info, version)
+    path = write_new(folder / f"hri-{version}.onnx", lambda tmp: tmp.write_bytes(data), "--version")
+    return path, manifest
