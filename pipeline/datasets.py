@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.errors import UserError
-from pipeline.features.arm import arm_vectors
+from pipeline.features.arm import arm_vectors, dg_vector
 from pipeline.features.resample import auto_eta, flat_names, flatten, resample
 from pipeline.features.spec import FeatureSpec
 from pipeline.features.static import sg_vector
@@ -75,7 +75,7 @@ def composed_vectors(rec: Recording, spec: FeatureSpec, eta: int) -> tuple[np.nd
         d = _best(step, truth.get(("dynamic", dg), []))
         g = _best(step, truth.get(("static", sg), []))
         if d and g:
-            dg_x.append(flatten(resample(arm_vectors(rec, *d, spec), eta)))
+            dg_x.append(dg_vector(rec, *d, spec, eta))
             sg_x.append(sg_vector(rec, *g, spec))
             pairs.append((dg, sg))
     return np.asarray(dg_x).reshape(len(pairs), -1), np.asarray(sg_x).reshape(len(pairs), -1), pairs

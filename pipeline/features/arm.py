@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from pipeline.errors import UserError
+from pipeline.features.resample import flatten, resample
 from pipeline.features.spec import SEGMENTS, FeatureSpec, dg_channels
 from pipeline.recording.reader import Recording
 from pipeline.rotations import to_matrix
@@ -69,3 +70,8 @@ def arm_vectors(rec: Recording, start_ns: int, stop_ns: int, spec: FeatureSpec) 
     if not len(x):
         raise UserError(f"{rec.path}: no frame in [{start_ns}, {stop_ns}) ns has all of {', '.join(sites)}")
     return x
+
+
+def dg_vector(rec: Recording, start_ns: int, stop_ns: int, spec: FeatureSpec, eta: int) -> np.ndarray:
+    """The DG head's input: the block's frames resampled to ``eta`` (eq. 13) and flattened."""
+    return flatten(resample(arm_vectors(rec, start_ns, stop_ns, spec), eta))
