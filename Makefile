@@ -45,7 +45,10 @@ demo: install
 	$(BIN)/hri export
 	$(BIN)/hri bundle inspect $$(ls -t artifacts/bundles/*.onnx | head -1)
 	$(BIN)/hri bundle verify $$(ls -t artifacts/bundles/*.onnx | head -1)
-	@echo "demo done: sessions in recordings/, plots in artifacts/plots/, Table 1 in artifacts/reports/segmentation.md, datasets in artifacts/datasets/, Table 2 in artifacts/reports/eval.md, the bundle in artifacts/bundles/"
+	# the live runtime in simulation: a scripted worker asks for the screwdriver (section 3)
+	$(BIN)/hri deploy --script scenarios/bring-tool.yaml --screen none --snapshot artifacts/deploy/iiwa-delivered.png
+	@echo "demo done: sessions in recordings/, plots in artifacts/plots/, Table 1 in artifacts/reports/segmentation.md, datasets in artifacts/datasets/, Table 2 in artifacts/reports/eval.md, the bundle in artifacts/bundles/, the deploy transcript and iiwa snapshot in artifacts/deploy/"
 
 test: install
+	bash .ci/install-chromium  # Debian's chromium for the screen tests, when missing (they skip without it)
 	$(BIN)/python -m pytest -p no:cacheprovider

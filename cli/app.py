@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from cli import bundle, common, dataset, plot, record, recordings, segmentation, train
+from cli import bundle, common, dataset, deploy, plot, record, recordings, segmentation, train
 
 app = typer.Typer(
     name="hri",
@@ -37,6 +37,7 @@ eval_app.command("segmentation")(segmentation.eval_segmentation)
 app.add_typer(eval_app, name="eval", help="Evaluations: Table 2 (classifiers); segmentation (Table 1).")
 app.command("export", short_help="Write a versioned ONNX bundle of the trained heads.")(bundle.export_cmd)
 app.add_typer(bundle.app, name="bundle", help="Inspect and verify bundles.")
+app.command("deploy", short_help="Run a bundle live: gestures -> PRTM -> robot, speech, screen.")(deploy.deploy_cmd)
 app.add_typer(plot.app, name="plot", help="Plots a person can look at: recordings, segments, gestures.")
 
 

@@ -231,3 +231,23 @@ def gesture_workspace(tmp_path_factory) -> Path:
     code, _, err = run_hri("dataset", "build", "--subjects", "A,B,C", cwd=root, timeout=120)
     assert code == 0, err
     return root
+
+
+@pytest.fixture(scope="session")
+def deploy_workspace(gesture_workspace, tmp_path_factory) -> Path:
+    """``gesture_workspace`` plus the experts' calibration, motion-segmented datasets, MLPs and a
+    bundle (artifacts/bundles/hri-1.0.0.onnx) that ships the experts' thresholds."""
+    import shutil
+
+    root = tmp_path_factory.mktemp("deploy") / "ws"
+    shutil.copytree(gesture_workspace, root)
+    for subject in ("A", "B"):
+        simulate(root / "recordings" / subject / "20260105T080000Z.mcap", subject, "calibration")
+    for args in (("calibrate", "--subject", "experts", "--from", "A,B", "--generations", "20"),
+                 ("dataset", "build", "--subjects", "A,B,C", "--segmentation", "motion",
+                  "--calibration", "artifacts/calibration/experts.json"),
+                 ("train", "--subjects", "A,B", "--model", "mlp"),
+                 ("export",)):
+        code, _, err = run_hri(*args, cwd=root, timeout=300)
+        assert code == 0, f"hri {' '.join(args)}: {err}"
+    return root

@@ -12,7 +12,6 @@ right after fitting, see :func:`pipeline.models.svm.GestureSVM.to_onnx`) on held
 from __future__ import annotations
 
 import copy
-import io
 import logging
 import warnings
 from collections.abc import Mapping

@@ -3,6 +3,7 @@
 ``load_bundle`` opens and checks a bundle; the recognizer, PRTM, robots and feedback build on it.
 """
 
-from pipeline.bundle.load import Bundle, load as load_bundle
+from pipeline.bundle.load import Bundle
+from pipeline.bundle.load import load as load_bundle
 
 __all__ = ["Bundle", "load_bundle"]

@@ -1,0 +1,278 @@
+"""The live loop of ``hri deploy``: source -> recognizer -> socket -> PRTM -> robot, speech, screen.
+
+One thread runs the loop, a sensor frame period (40 ms at 25 Hz) per pass: read frames, check
+safety, recognise, send gestures to the PRTM over its socket, run the PRTM's timers, update
+the robot, then carry out the PRTM's effects. The runtime clock is the sensor's (seconds
+since the first frame), so a simulated session runs as fast as the machine allows and gives
+the same transcript every time. Every recognised gesture, PRTM transition, spoken line and
+robot command goes to the transcript (JSON lines) and, with a writer, into the MCAP.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, TextIO
+
+import numpy as np
+
+from pipeline.bundle.load import Bundle
+from pipeline.frames import Annotation, Batch
+from pipeline.runtime.link import GestureClient, PrtmServer
+from pipeline.runtime.prtm import Prtm
+from pipeline.runtime.recognizer import Gesture, Recognizer, RecognizerConfig
+from pipeline.runtime.robots.base import Robot, RobotError
+from pipeline.runtime.safety import FrameWatchdog, Separation
+from pipeline.runtime.script import ScriptRunner, event_text
+from pipeline.runtime.tasks import Mapping, Tasks
+
+
+@dataclass(frozen=True)
+class DeployConfig:
+    """Knobs of the live loop: recognition gates, safety limits, how long to run."""
+
+    recognizer: RecognizerConfig = RecognizerConfig()
+    separation_m: float = 0.2
+    frame_timeout_s: float = 0.2
+    frame_s: float = 0.04
+    max_s: float | None = None  # stop after this much runtime (None: until the script ends or Ctrl-C)
+    linger_s: float = 1.0  # after the script's last step
+    reconnect_s: float = 2.0  # between attempts to get a lost robot link back
+
+
+@dataclass
+class Stats:
+    """What the run measured: per-pass processing time and gesture-to-command latency (ms)."""
+
+    frames: int = 0
+    passes_ms: list[float] = field(default_factory=list)
+    frame_ms: list[float] = field(default_factory=list)
+    command_ms: list[float] = field(default_factory=list)
+    reaction_ms: list[float] = field(default_factory=list)  # frame in -> the PRTM's reaction to a gesture done
+    gestures: int = 0
+    sent: int = 0
+
+    def summary(self) -> dict[str, Any]:
+        def pct(values: list[float]) -> dict[str, float]:
+            return {"p50": float(np.percentile(values, 50)), "p99": float(np.percentile(values, 99)),
+                    "max": float(np.max(values)), "n": len(values)} if values else {"n": 0}
+
+        return {"frames": self.frames, "gestures": self.gestures, "sent": self.sent,
+                "frame_ms": pct(self.frame_ms), "gesture_to_command_ms": pct(self.command_ms),
+                "gesture_to_reaction_ms": pct(self.reaction_ms)}
+
+
+class Runtime:
+    """Everything ``hri deploy`` runs, wired together; ``run()`` until the end, then ``close()``.
+
+    ``screen`` is a started :class:`~pipeline.runtime.screen.Screen` (or None); it is updated
+    every pass and closed with the runtime."""
+
+    def __init__(self, bundle: Bundle, source: Any, robot: Robot, tasks: Tasks, mapping: Mapping,
+                 thresholds: dict[str, float], w: int, k_s: float, *, speak: Callable[[str], None] | None = None,
+                 screen: Any = None, transcript: TextIO | None = None, writer: Any = None,
+                 script: ScriptRunner | None = None, sequence_mode: bool = False, config: DeployConfig = DeployConfig(),
+                 source_name: str = "source", on_log: Callable[[dict[str, Any]], None] | None = None,
+                 snapshot: Any = None):
+        self.bundle, self.source, self.robot, self.tasks = bundle, source, robot, tasks
+        self.config, self.screen, self.transcript, self.writer, self.script = config, screen, transcript, writer, script
+        self.speak = speak or (lambda text: None)
+        self.source_name = source_name
+        self.on_log = on_log
+        self.snapshot = snapshot
+        self.mapping = mapping
+        self.prtm = Prtm(tasks, mapping, sequence_mode)
+        immediate = tuple(mapping.commands[c] for c in ("stop",) if "+" not in mapping.commands[c])
+        self.recognizer_config = RecognizerConfig(**{**vars(config.recognizer), "immediate": immediate})
+        self.thresholds, self.w, self.k_s = thresholds, w, k_s
+        self.separation = Separation(config.separation_m)
+        self.watchdog = FrameWatchdog(config.frame_timeout_s)
+        self.stats = Stats()
+        self.server: PrtmServer | None = None
+        self.client: GestureClient | None = None
+        self.t0_ns: int | None = None
+        self.now = 0.0
+        self.last_gesture: Gesture | None = None
+        self.message = ""
+        self._shown: dict[str, Any] | None = None
+        self._wall_batch = 0.0
+        self._reasons: set[str] = set()
+        self._reconnect_at = float("-inf")
+
+    # -- life cycle -------------------------------------------------------------------------
+
+    def start(self) -> None:
+        self.source.connect()
+        self.bundle.check_layout(self.source.layout.to_dict(), self.source_name)
+        self.mapping.check({k: list(v) for k, v in self.bundle.labels.items()})
+        self.recognizer = Recognizer(self.bundle, self.source.layout, self.thresholds, self.w, self.k_s, self.recognizer_config)
+        self.robot.connect()
+        self.server = PrtmServer()
+        self.client = GestureClient(*self.server.address)
+        self.server.accepts = self.prtm.accepted_gestures()
+        self._effects()
+
+    def close(self) -> None:
+        """Stop the robot (fail safe), take the requested snapshot, close every link."""
+        self.robot.stop()
+        if self.snapshot is not None:
+            self.robot.snapshot(self.snapshot)
+        self.robot.disconnect()
+        for part in (self.client, self.server, self.screen):
+            if part is not None:
+                part.close()
+        self.source.close()
+
+    @property
+    def finished(self) -> bool:
+        if self.config.max_s is not None and self.now >= self.config.max_s:
+            return True
+        return self.script is not None and self.script.done and self.now >= self.script.ready_at + self.config.linger_s
+
+    def run(self) -> Stats:
+        """Pass after pass until the script ends, ``max_s`` runs out, or Ctrl-C (robot stopped)."""
+        self.start()
+        until = self.source.now_ns()
+        try:
+            while not self.finished:
+                until += int(self.config.frame_s * 1e9)
+                batch = self.source.read(until)
+                self.step(batch)
+        finally:
+            self.close()
+        return self.stats
+
+    # -- one pass ---------------------------------------------------------------------------
+
+    def step(self, batch: Batch) -> None:
+        wall = time.perf_counter()
+        self._wall_batch = wall
+        stamps = sorted({int(s) for b in batch.imu for s in b.stamp_ns})
+        if stamps:
+            self.t0_ns = stamps[0] if self.t0_ns is None else self.t0_ns
+            self.now = (stamps[-1] - self.t0_ns) / 1e9
+        if self.writer is not None:
+            self.writer.write(batch)
+        self._safety(batch, stamps, wall)
+        accepts = set(self.server.accepts)
+        for g in self.recognizer.push(batch):
+            self.stats.gestures += 1
+            self.last_gesture = g
+            self._log("gesture", gesture=g.label, gesture_kind=g.kind, confidence=round(g.confidence, 4),
+                      start=round((g.start_ns - self.t0_ns) / 1e9, 3), sent=g.label in accepts)
+            if g.label in accepts:
+                self.stats.sent += 1
+                accepts = set(self.client.send(g.label, g.confidence, self.now))
+                for message in self.server.drain():
+                    self.prtm.gesture(message.gesture, self.now, (g.start_ns - self.t0_ns) / 1e9)
+                self._effects()
+                self.stats.reaction_ms.append((time.perf_counter() - wall) * 1e3)
+        self.prtm.tick(self.now)
+        self.robot.update(self.now)
+        state = self.robot.state()
+        self.prtm.robot(state, self.now)
+        if not state.connected:
+            self._reconnect()
+        self._effects()
+        self.server.accepts = self.prtm.accepted_gestures()
+        if self.script is not None:
+            self.script.tick(self.now)
+        if self.screen is not None:
+            self._show()
+        if stamps:
+            self.stats.frames += len(stamps)
+            spent = (time.perf_counter() - wall) * 1e3
+            self.stats.passes_ms.append(spent)
+            self.stats.frame_ms.append(spent / len(stamps))
+
+    def _reconnect(self) -> None:
+        """Try to get the robot link back, every ``reconnect_s``; the PRTM leaves ``safe`` only then."""
+        if self.now - self._reconnect_at < self.config.reconnect_s:
+            return
+        self._reconnect_at = self.now
+        try:
+            self.robot.connect()
+        except RobotError as exc:
+            self._log("robot", command="reconnect", error=str(exc))
+            return
+        self._log("robot", command="reconnect")
+        self._clear("robot link back")
+
+    def _safety(self, batch: Batch, stamps: list[int], wall: float) -> None:
+        trips = [self.watchdog.frames(stamps, wall) if stamps else self.watchdog.check(wall)]
+        reasons = ["sensor frames stopped"]
+        if batch.uwb is not None and len(batch.uwb):
+            x, y = batch.uwb.pos[-1][:2]
+            trips.append(self.separation.update(float(np.hypot(x, y))))
+            reasons.append("worker too close to the robot")
+        for trip, reason in zip(trips, reasons):
+            if trip == "trip":
+                self._reasons.add(reason)
+                self.prtm.safe_stop(reason, self.now)
+            elif trip == "clear":
+                self._reasons.discard(reason)
+                self._clear(f"{reason}: cleared")
+
+    def _clear(self, cause: str) -> None:
+        """Leave the safe state when no safety condition holds and the robot is connected."""
+        if not self._reasons and self.robot.state().connected:
+            self.prtm.clear(self.now, cause)
+
+    def _effects(self) -> None:
+        """Carry out what the PRTM asked for, in order; log its transitions."""
+        while self.prtm.outbox:
+            effect = self.prtm.outbox.pop(0)
+            if "say" in effect:
+                self._log("say", text=effect["say"])
+                self.speak(effect["say"])
+                self.message = effect["say"]
+            elif "robot" in effect:
+                self._robot(effect)
+            elif "event" in effect:
+                if self.script is not None:
+                    self.script.event(event_text(effect), self.now)
+                if effect["event"] == "state":
+                    self._log("transition", source=effect["source"], target=effect["state"], cause=effect["cause"])
+                else:
+                    self._log("event", text=event_text(effect))
+
+    def _robot(self, effect: dict[str, Any]) -> None:
+        action = effect["robot"]
+        try:
+            if action == "move":
+                self.robot.move_to(self.tasks.poses[effect["pose"]])
+                self.stats.command_ms.append((time.perf_counter() - self._wall_batch) * 1e3)
+            elif action == "stop":
+                self.robot.stop()
+                self.stats.command_ms.append((time.perf_counter() - self._wall_batch) * 1e3)
+            elif action == "hand_guiding":
+                self.robot.hand_guiding(bool(effect["on"]))
+            self._log("robot", command=action, **{k: v for k, v in effect.items() if k != "robot"})
+        except RobotError as exc:
+            self._log("robot", command=action, error=str(exc))
+            self.prtm.safe_stop(str(exc), self.now)
+
+    def _show(self) -> None:
+        view = self.prtm.view()
+        state = self.robot.state()
+        robot = "link lost" if not state.connected else (
+            f"{state.motion} {'to' if state.motion == 'moving' else 'at'} {state.pose}" if state.pose else state.motion)
+        view |= {"robot": robot, "message": self.message}
+        if self.last_gesture is not None:
+            view |= {"gesture": self.last_gesture.label, "confidence": self.last_gesture.confidence}
+        if view != self._shown:  # the page redraws only when something changed
+            self.screen.update(view)
+            self._shown = view
+
+    def _log(self, entry_type: str, **fields: Any) -> None:
+        entry = {"t": round(self.now, 3), "type": entry_type, **fields}
+        if self.transcript is not None:
+            self.transcript.write(json.dumps(entry) + "\n")
+        if self.on_log is not None:
+            self.on_log(entry)
+        if self.writer is not None and self.t0_ns is not None:
+            stamp = self.t0_ns + int(self.now * 1e9)
+            label = json.dumps({k: v for k, v in fields.items()}, sort_keys=True)
+            self.writer.annotate(Annotation(label, f"live-{entry_type}", 0, stamp, stamp))

@@ -1,0 +1,303 @@
+"""Live recognition: online segmentation, classification of blocks, composed gestures, zone gate.
+
+Per frame: the motion features t(i) (eq. 5-6, 9) go through the same :class:`OnlineMotion`
+as offline segmentation; m(i) rising ends a static block at once, m falling ends a dynamic
+block w - 1 frames after the motion did (eq. 1; the block is dated back by that delay).
+
+- A **static** block held at least ``sg_min_s`` is an SG candidate. Arms hanging down (every
+  upper arm and forearm within ``rest_deg`` of straight down, in the torso frame) is rest, not
+  a gesture. A static block straight after a DG is that DG's end pose (E-DG), not an SG. An SG
+  is emitted when its block ends; SGs in ``immediate`` (Stop) are emitted as soon as they have
+  been held ``sg_min_s``, so the worker need not let go of a stop sign for it to count.
+- A **dynamic** block lasting ``dg_min_s`` to ``dg_max_s`` is classified as a DG and emitted
+  when it ends; shorter ones are transitions and IGTs (0.5-1.8 s in the simulator; the
+  motion-segmented DGs of the experts last 3.8-5.2 s), longer ones walking. A start pose held
+  for less than the window (w frames) joins the transition before it to the DG's block, as in
+  the motion-segmented training data.
+- A **composed** gesture (Fig. 9: B-DG, DG, E-DG, IGT, SG) is a DG, its E-DG, and then the SG
+  of the next static block, within ``composed_s``; it is emitted as ``DGn+SGm`` instead of the SG.
+- Classifications below ``min_confidence`` are dropped, and so is every gesture whose block
+  began before the worker was in the zone (the UWB tag within ``zone_m`` of the robot base,
+  section 4.1), so the walk to the station is no gesture; no UWB fix yet means outside
+  (``zone_m = inf`` switches the gate off).
+
+A frame with a site missing or not finite counts as motion (as offline), so a dropout never
+reads as a held pose.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.bundle.load import Bundle
+from pipeline.errors import UserError
+from pipeline.features.arm import ARM_AXIS, arm_vectors, dg_vector
+from pipeline.features.spec import FeatureSpec
+from pipeline.features.static import sg_vector
+from pipeline.frames import Batch, ImuBatch, UwbBatch
+from pipeline.layout import Layout
+from pipeline.recording.reader import Recording
+from pipeline.segmentation.features import feature_names, site_features
+from pipeline.segmentation.motion import OnlineMotion
+
+_NO_UWB = UwbBatch(np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, 3)))
+
+
+@dataclass(frozen=True)
+class RecognizerConfig:
+    """Gates of live recognition (see the module docstring)."""
+
+    sg_min_s: float = 0.6
+    dg_min_s: float = 2.0
+    dg_max_s: float = 6.0
+    composed_s: float = 8.0
+    min_confidence: float = 0.6
+    rest_deg: float = 35.0
+    zone_m: float = 1.0
+    buffer_s: float = 15.0
+    immediate: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Gesture:
+    """A recognised gesture: ``label`` SGn, DGn or DGn+SGm, its block span and when it was known."""
+
+    label: str
+    kind: str  # sg, dg, composed
+    confidence: float
+    start_ns: int
+    stop_ns: int
+    detected_ns: int
+
+
+class _SiteBuffer:
+    """The latest frames of one site in preallocated arrays; slices are views, not copies."""
+
+    FIELDS = ("stamp_ns", "log_ns", "quat", "gyr", "acc", "mag")
+
+    def __init__(self, site: str, capacity: int):
+        self.site, self.capacity, self.n = site, capacity, 0
+        self.arrays: dict[str, np.ndarray] | None = None
+
+    def append(self, b: ImuBatch) -> None:
+        if self.arrays is None:
+            self.arrays = {f: np.empty((self.capacity, *getattr(b, f).shape[1:]), getattr(b, f).dtype)
+                           for f in self.FIELDS if getattr(b, f) is not None}
+        k = len(b)
+        if self.n + k > self.capacity:  # keep the newer half
+            keep = max(0, min(self.n, self.capacity // 2 - k))
+            for a in self.arrays.values():
+                a[:keep] = a[self.n - keep:self.n]
+            self.n = keep
+        for f, a in self.arrays.items():
+            a[self.n:self.n + k] = getattr(b, f)[-self.capacity:]
+        self.n += min(k, self.capacity)
+
+    def between(self, start_ns: int, stop_ns: int) -> ImuBatch:
+        if self.arrays is None:
+            empty = np.empty(0, np.int64)
+            return ImuBatch(self.site, empty, empty)
+        stamps = self.arrays["stamp_ns"][:self.n]
+        i, j = np.searchsorted(stamps, [start_ns, stop_ns])
+        get = lambda f: self.arrays[f][i:j] if f in self.arrays else None  # noqa: E731
+        return ImuBatch(self.site, get("stamp_ns"), get("log_ns"), get("quat"), get("gyr"), get("acc"), get("mag"))
+
+
+@dataclass
+class _Block:
+    start_ns: int
+    dynamic: bool
+    emitted: bool = False
+    checked: bool = False
+
+
+@dataclass
+class _Composed:
+    dg: Gesture
+    statics: int = 0  # static blocks since the DG: the first is its E-DG
+
+
+@dataclass
+class Counters:
+    frames: int = 0
+    blocks: int = 0
+    rest: int = 0
+    low_confidence: int = 0
+    outside_zone: int = 0
+    recognised: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+class Recognizer:
+    """Frames in (``push``), gestures out; ``thresholds`` from the calibration (eq. 3)."""
+
+    def __init__(self, bundle: Bundle, layout: Layout, thresholds: dict[str, float], w: int = 20, k_s: float = 3.0,
+                 config: RecognizerConfig = RecognizerConfig()):
+        self.bundle, self.layout, self.config = bundle, layout, config
+        self.spec = FeatureSpec.from_dict(bundle.manifest["feature_spec"], "bundle")
+        self.eta = int(bundle.manifest["feature_spec"]["eta"])
+        self.names = feature_names(layout)
+        missing = [n for n in self.names if n not in thresholds]
+        if missing:
+            raise UserError(f"the calibration has no threshold for {', '.join(missing)}")
+        self.motion = OnlineMotion(np.array([thresholds[n] for n in self.names]), w, k_s)
+        self.w = w
+        self.sites = [s.name for s in layout.sites]
+        capacity = int(2 * config.buffer_s * layout.rate_hz) + 1
+        self._buffers = {s: _SiteBuffer(s, capacity) for s in self.sites}
+        self._stamps: deque[int] = deque(maxlen=w)
+        self._block: _Block | None = None
+        self._composed: _Composed | None = None
+        self.position: np.ndarray | None = None
+        self.zone_since_ns: int | None = None  # the tag has been in the zone since then
+        self.counters = Counters()
+
+    # -- input ------------------------------------------------------------------------------
+
+    def _in_zone(self, start_ns: int) -> bool:
+        """Was the worker in the zone for all of a block that began at ``start_ns``?"""
+        if math.isinf(self.config.zone_m):
+            return True
+        return self.zone_since_ns is not None and self.zone_since_ns <= start_ns
+
+    def push(self, batch: Batch) -> list[Gesture]:
+        """Feed a batch of frames (and UWB fixes); the gestures it completes."""
+        if batch.uwb is not None and len(batch.uwb):
+            self._uwb(batch.uwb)
+        imu = {b.site: b for b in batch.imu if len(b)}
+        if not imu:
+            return []
+        for b in imu.values():
+            self._buffers[b.site].append(b)
+        stamps = np.unique(np.concatenate([b.stamp_ns for b in imu.values()]))
+        values = np.full((len(stamps), len(self.names)), np.nan)
+        for site, b in imu.items():
+            rows = np.searchsorted(stamps, b.stamp_ns)
+            for name, column in site_features(self.layout, b).items():
+                values[rows, self.names.index(name)] = column
+        out: list[Gesture] = []
+        for stamp, frame in zip(stamps.tolist(), values):
+            out += self._frame(int(stamp), frame)
+        return out
+
+    def _uwb(self, u: UwbBatch) -> None:
+        for stamp, pos in zip(u.stamp_ns.tolist(), u.pos):
+            inside = bool(np.isfinite(pos[:2]).all() and math.hypot(pos[0], pos[1]) <= self.config.zone_m)
+            if not inside:
+                self.zone_since_ns = None
+            elif self.zone_since_ns is None:
+                self.zone_since_ns = int(stamp)
+        self.position = np.asarray(u.pos[-1], dtype=float)
+
+    # -- blocks -----------------------------------------------------------------------------
+
+    def _frame(self, stamp: int, frame: np.ndarray) -> list[Gesture]:
+        self.counters.frames += 1
+        dynamic = self.motion.update(np.where(np.isfinite(frame), frame, np.inf))
+        self._stamps.append(stamp)
+        out: list[Gesture] = []
+        block = self._block
+        if block is None:
+            self._block = _Block(stamp, dynamic)
+            return out
+        if dynamic == block.dynamic:
+            if not dynamic and not block.checked and stamp - block.start_ns >= self.config.sg_min_s * 1e9:
+                block.checked = True
+                out += self._held(block, stamp)
+            return out
+        self.counters.blocks += 1
+        if block.dynamic:  # m fell: the motion ended w - 1 frames ago
+            end = self._stamps[0] if len(self._stamps) == self.w else block.start_ns
+            end = max(end, block.start_ns)
+            out += self._dynamic_end(block.start_ns, end, stamp)
+            self._block = _Block(end, False)
+        else:
+            out += self._static_end(block, stamp, stamp)
+            self._block = _Block(stamp, True)
+        return out
+
+    def _recording(self, start_ns: int, stop_ns: int) -> Recording:
+        """The buffered frames of ``[start_ns, stop_ns)`` as a Recording for the feature functions."""
+        imu = {site: b.between(start_ns, stop_ns) for site, b in self._buffers.items()}
+        return Recording(Path("live"), {}, self.layout, imu, _NO_UWB, ())
+
+    def _is_rest(self, rec: Recording, start_ns: int, stop_ns: int) -> bool:
+        """Both arms hanging: every segment direction (torso frame) within ``rest_deg`` of down."""
+        spec = FeatureSpec.from_dict({**self.spec.to_dict(), "dg": "arm_vectors"}, "bundle")
+        try:
+            x = arm_vectors(rec, start_ns, stop_ns, spec)
+        except Exception:  # noqa: BLE001 - a layout without orientation cannot tell rest: assume not
+            return False
+        directions = x.mean(axis=0).reshape(-1, 3)
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        return bool((directions @ ARM_AXIS >= math.cos(math.radians(self.config.rest_deg))).all())
+
+    def _classify_static(self, start_ns: int, stop_ns: int) -> tuple[str, float] | None:
+        rec = self._recording(start_ns, stop_ns)
+        if self._is_rest(rec, start_ns, stop_ns):
+            self.counters.rest += 1
+            return None
+        labels, conf = self.bundle.predict("sg", sg_vector(rec, start_ns, stop_ns, self.spec))
+        return str(labels[0]), float(conf[0])
+
+    def _held(self, block: _Block, stamp: int) -> list[Gesture]:
+        """A static block just reached ``sg_min_s``: emit it now if it is an immediate SG."""
+        if not self.config.immediate or self._composed and self._composed.statics == 0:
+            return []
+        found = self._classify_static(block.start_ns, stamp)
+        if found and found[0] in self.config.immediate and found[1] >= self.config.min_confidence:
+            block.emitted = True
+            return self._emit(Gesture(found[0], "sg", found[1], block.start_ns, stamp, stamp))
+        return []
+
+    def _static_end(self, block: _Block, stop_ns: int, now_ns: int) -> list[Gesture]:
+        composed = self._composed
+        if composed and now_ns - composed.dg.detected_ns > self.config.composed_s * 1e9:
+            composed = self._composed = None
+        if composed:
+            composed.statics += 1
+        if block.emitted or stop_ns - block.start_ns < self.config.sg_min_s * 1e9:
+            return []
+        if composed and composed.statics == 1:  # the DG's end pose, unless the arms are already down
+            if self._is_rest(self._recording(block.start_ns, stop_ns), block.start_ns, stop_ns):
+                self._composed = None
+            return []
+        found = self._classify_static(block.start_ns, stop_ns)
+        if found is None:
+            self._composed = None
+            return []
+        label, conf = found
+        if composed and composed.statics == 2:
+            self._composed = None
+            g = Gesture(f"{composed.dg.label}+{label}", "composed", min(conf, composed.dg.confidence),
+                        composed.dg.start_ns, stop_ns, now_ns)
+            return self._emit(g)
+        return self._emit(Gesture(label, "sg", conf, block.start_ns, stop_ns, now_ns))
+
+    def _dynamic_end(self, start_ns: int, stop_ns: int, now_ns: int) -> list[Gesture]:
+        seconds = (stop_ns - start_ns) / 1e9
+        if not self.config.dg_min_s <= seconds <= self.config.dg_max_s:
+            if seconds > self.config.dg_max_s:
+                self._composed = None
+            return []
+        rec = self._recording(start_ns, stop_ns)
+        labels, conf = self.bundle.predict("dg", dg_vector(rec, start_ns, stop_ns, self.spec, self.eta))
+        g = Gesture(str(labels[0]), "dg", float(conf[0]), start_ns, stop_ns, now_ns)
+        if g.confidence >= self.config.min_confidence:
+            self._composed = _Composed(g)
+        return self._emit(g)
+
+    def _emit(self, g: Gesture) -> list[Gesture]:
+        if g.confidence < self.config.min_confidence:
+            self.counters.low_confidence += 1
+            return []
+        if not self._in_zone(g.start_ns):
+            self.counters.outside_zone += 1
+            return []
+        self.counters.recognised += 1
+        return [g]

@@ -1,0 +1,22 @@
+# A worker brings himself to the station and asks for the screwdriver (paper section 3, Fig. 5):
+# Attention, select BRING, validate, select TOOLS, validate, select the screwdriver, validate;
+# the robot brings it. Gestures are the default mapping's (pipeline/data/gestures/default.yaml).
+name: bring-tool
+subject: A
+steps:
+  - ready                                   # walk from the bench into the zone
+  - DG1                                     # attention
+  - rest
+  - {do: SG7, when: offer BRING}            # select while BRING is offered
+  - rest
+  - {do: SG2, when: validate BRING}         # validate
+  - rest
+  - {do: SG7, when: offer TOOLS}
+  - rest
+  - {do: SG2, when: validate TOOLS}
+  - rest
+  - {do: SG7, when: offer screwdriver}
+  - rest
+  - {do: SG2, when: validate screwdriver}
+  - rest
+  - {when: robot arrived, wait: 1.0}

@@ -1,0 +1,415 @@
+"""The live runtime: PRTM rules, configuration, socket link, safety, and scripted scenarios end to end."""
+
+import io
+import json
+import socket
+import time
+
+import numpy as np
+import pytest
+from conftest import run_hri
+from chromium import dump_dom, needs_chromium
+from fake_kst import FakeKstServer
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pipeline.errors import UserError
+from pipeline.runtime import load_bundle
+from pipeline.runtime.deploy import DeployConfig, Runtime
+from pipeline.runtime.link import MAX_LINE, GestureClient, PrtmServer
+from pipeline.runtime.prtm import STATES, Prtm
+from pipeline.runtime.robots.base import RobotState, open_robot
+from pipeline.runtime.safety import FrameWatchdog, Separation
+from pipeline.runtime.screen import Screen
+from pipeline.runtime.script import ScriptRunner, load_script, parse_script
+from pipeline.runtime.tasks import (
+    COMMANDS,
+    load_mapping,
+    load_tasks,
+    parse_mapping,
+    parse_tasks,
+)
+from pipeline.sim.source import SimSource
+
+SCENARIOS = __import__("pathlib").Path(__file__).resolve().parents[1] / "scenarios"
+
+
+def _prtm(sequence=False):
+    return Prtm(load_tasks(), load_mapping(), sequence_mode=sequence)
+
+
+def _moves(p):
+    out = [e for e in p.outbox if e.get("robot") == "move"]
+    p.outbox.clear()
+    return out
+
+
+# -- PRTM -----------------------------------------------------------------------------------
+
+def test_bring_a_tool_layer_by_layer():
+    p = _prtm()
+    p.command("attention", 0.0)
+    assert p.state == "offering" and p.view()["options"] == ["BRING", "KINESTHETIC"] and p.view()["highlighted"] == 0
+    p.command("select", 1.0)
+    assert p.state == "validating" and not _moves(p)
+    p.command("validation", 2.0)
+    assert p.state == "offering" and p.view()["options"] == ["PARTS", "TOOLS"]
+    p.tick(2.0 + p.tasks.dwell_s)  # TOOLS is offered next
+    p.command("select", 7.0)
+    p.command("validation", 8.0)
+    assert p.view()["options"] == ["screwdriver", "wrench", "hex key"]
+    p.command("select", 9.0)
+    assert not _moves(p)
+    p.command("validation", 10.0)
+    assert p.state == "moving" and _moves(p) == [{"robot": "move", "pose": "screwdriver"}]
+    p.robot(RobotState(True, "arrived", "screwdriver"), 15.0)
+    assert p.state == "idle" and any(e.get("say") == "Here is the screwdriver." for e in p.outbox)
+    assert [t.target for t in p.log] == ["offering", "validating", "offering", "validating", "offering",
+                                         "validating", "moving", "idle"]
+
+
+def test_select_takes_the_option_offered_when_the_gesture_began():
+    p = _prtm()
+    p.command("attention", 0.0)
+    p.tick(p.tasks.dwell_s)  # KINESTHETIC now
+    p.gesture("SG7", p.tasks.dwell_s + 1.0, started=p.tasks.dwell_s - 0.5)
+    assert p.selected.name == "BRING"
+
+
+def test_dwell_runs_three_passes_then_gives_up_and_validation_times_out():
+    p = _prtm()
+    p.command("attention", 0.0)
+    t = 0.0
+    for _ in range(2 * p.tasks.passes - 1):
+        t += p.tasks.dwell_s
+        p.tick(t)
+        assert p.state == "offering"
+    p.tick(t + p.tasks.dwell_s)
+    assert p.state == "idle" and p.log[-1].cause == "no option chosen in 3 passes"
+    p.command("attention", 100.0)
+    p.command("select", 101.0)
+    p.tick(101.0 + p.tasks.validation_s)
+    assert p.state == "offering" and p.log[-1].cause == "not validated in time" and p.view()["highlighted"] == 1
+
+
+def test_stop_from_every_state_stops_the_robot_and_returns_to_the_first_layer():
+    for setup in ([], ["attention"], ["attention", "select"], ["attention", "select", "validation"]):
+        p = _prtm()
+        for i, c in enumerate(setup):
+            p.command(c, float(i))
+        p.outbox.clear()
+        p.gesture("SG4", 10.0)
+        assert {"robot": "stop"} in p.outbox and p.state == "idle"
+
+
+def test_hand_guiding_initialize_and_abort():
+    p = _prtm()
+    p.command("attention", 0.0)
+    p.tick(p.tasks.dwell_s)
+    p.command("select", 5.0)
+    p.command("validation", 6.0)
+    assert p.state == "hand_guiding" and {"robot": "hand_guiding", "on": True} in p.outbox
+    p.command("abort", 7.0)
+    assert p.state == "idle" and {"robot": "hand_guiding", "on": False} in p.outbox
+    p.outbox.clear()
+    p.gesture("DG3+SG6", 8.0)  # initialize, composed
+    assert p.state == "validating" and not _moves(p)
+    p.command("validation", 9.0)
+    assert _moves(p) == [{"robot": "move", "pose": "home"}]
+
+
+def test_sequence_mode_moves_on_next_without_validation():
+    p = _prtm(sequence=True)
+    assert p.state == "sequence" and p.view()["next_task"] == "bring the base plate"
+    p.gesture("DG2", 1.0)
+    assert p.state == "moving" and _moves(p) == [{"robot": "move", "pose": "base_plate"}]
+    p.robot(RobotState(True, "arrived", "base_plate"), 5.0)
+    assert p.state == "sequence" and p.view()["next_task"] == "bring the screwdriver"
+
+
+def test_a_robot_fault_is_a_safe_stop_until_cleared_and_then_needs_a_new_validation():
+    p = _prtm()
+    for i, c in enumerate(["attention", "select", "validation"]):
+        p.command(c, float(i))
+    p.outbox.clear()
+    p.robot(RobotState(False, "failed", error="link lost"), 5.0)
+    assert p.state == "safe" and {"robot": "stop"} in p.outbox
+    p.robot(RobotState(False, "failed", error="link lost"), 5.04)  # the same fault: no new stop
+    p.outbox.clear()
+    p.gesture("SG2", 6.0)
+    assert p.state == "safe" and not _moves(p)
+    p.clear(8.0, "robot link back")
+    assert p.state == "idle"
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(COMMANDS + ("tick", "arrive", "fault", "clear")), st.floats(0.0, 9.0)), max_size=60),
+       st.booleans())
+def test_prtm_never_moves_without_validation_and_stop_always_stops(events, sequence):
+    p = _prtm(sequence)
+    now = 0.0
+    for name, dt in events:
+        now += dt
+        before = p.state
+        if name == "tick":
+            p.tick(now)
+        elif name == "arrive":
+            p.robot(RobotState(True, "arrived", p.target), now)
+        elif name == "fault":
+            p.robot(RobotState(False, "failed", error="lost"), now)
+        elif name == "clear":
+            p.clear(now)
+        else:
+            p.command(name, now)
+        moves = _moves(p) if name != "stop" else []
+        assert p.state in STATES
+        if moves:
+            assert name == "validation" and before == "validating" or name == "next" and before == "sequence"
+        if name == "stop":
+            assert {"robot": "stop"} in p.outbox and p.state in ("idle", "sequence", "safe")
+        p.outbox.clear()
+
+
+# -- configuration --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("data, needle", [
+    ({"menu": {"A": "x"}}, "field 'poses'"),
+    ({"poses": {"home": {"joints_deg": [0] * 6}}, "menu": {"A": "home"}}, "7 finite angles"),
+    ({"poses": {"home": {"joints_deg": [0] * 7}}, "menu": {"A": "nowhere"}}, "menu.A"),
+    ({"poses": {"home": {"joints_deg": [0] * 7}}, "menu": {"A": "home"}, "dwell_s": -1}, "dwell_s"),
+    ({"poses": {"home": {"joints_deg": [0] * 7}}, "menu": {"A": "hand-guiding"}, "sequence": ["A"]}, "not an item"),
+])
+def test_bad_task_files_name_the_field(data, needle):
+    with pytest.raises(UserError, match=needle):
+        parse_tasks(data, "tasks.yaml")
+
+
+@pytest.mark.parametrize("data, needle", [
+    ({"attention": "DG1", "select": "SG7", "validation": "SG2"}, "no gesture for stop"),
+    ({"attention": "DG1", "select": "SG7", "validation": "SG2", "stop": "SG7"}, "both select and stop"),
+    ({"attention": "DG1", "select": "SG7", "validation": "SG2", "stop": "wave"}, "SGn, DGn or DGn"),
+    ({"attention": "DG1", "select": "SG7", "validation": "SG2", "stop": "SG4", "initialize": "DG1+SG6"}, "start of a composed"),
+    ({"attention": "DG1", "select": "SG7", "validation": "SG2", "stop": "SG4", "dance": "DG2"}, "unknown command"),
+])
+def test_bad_mappings_are_refused(data, needle):
+    with pytest.raises(UserError, match=needle):
+        parse_mapping(data, "gestures.yaml")
+
+
+def test_the_cells_taught_joints_and_cartesian_poses_agree():
+    robot = open_robot("sim")
+    robot.connect()
+    for name, pose in load_tasks().poses.items():
+        if pose.position is not None:
+            position, _ = robot.forward(pose.joints)
+            assert np.linalg.norm(np.subtract(position, pose.position)) < 0.005, name
+    robot.disconnect()
+
+
+def test_scripts_are_checked():
+    with pytest.raises(UserError, match="do must be"):
+        parse_script({"steps": [{"do": "dance"}]}, "s.yaml")
+    with pytest.raises(UserError, match="hold_s"):
+        parse_script({"steps": [{"do": "SG1", "hold_s": "long"}]}, "s.yaml")
+    script = load_script(SCENARIOS / "bring-tool.yaml")
+    assert script.subject == "A" and script.steps[0].kind == "ready" and script.steps[3].when == "offer BRING"
+
+
+# -- the socket link ------------------------------------------------------------------------
+
+def test_link_delivers_in_order_and_rejects_bad_messages():
+    server = PrtmServer()
+    server.accepts = ["SG4"]
+    client = GestureClient(*server.address)
+    assert client.send("DG1", 0.9, 1.0) == ["SG4"]
+    with socket.create_connection(server.address) as raw:
+        reader = raw.makefile("rb")
+        for bad in (b"not json\n", b'{"seq": 1}\n', b'{"seq": 1, "gesture": "SG4", "confidence": 7, "t": 0}\n',
+                    b"x" * (MAX_LINE + 100) + b"\n"):
+            raw.sendall(bad)
+            assert "error" in json.loads(reader.readline())
+        raw.sendall(b'{"seq": 5, "gesture": "SG4", "confidence": 1.0, "t": 2.0}\n')
+        assert json.loads(reader.readline())["ack"] == 5
+        raw.sendall(b'{"seq": 5, "gesture": "SG4", "confidence": 1.0, "t": 2.0}\n')  # a duplicate
+        assert "sequence number" in json.loads(reader.readline())["error"]
+    assert [m.gesture for m in server.drain()] == ["DG1", "SG4"] and server.malformed == 5
+    client.close()
+    server.close()
+
+
+def test_a_network_bind_needs_a_token():
+    with pytest.raises(UserError, match="shared token"):
+        PrtmServer(host="0.0.0.0")
+    server = PrtmServer(token="s3cret")
+    with pytest.raises(UserError, match="refused"):
+        GestureClient(*server.address, token="wrong").send("SG4", 1.0, 0.0)
+    assert GestureClient(*server.address, token="s3cret").send("SG4", 1.0, 0.0) == []
+    server.close()
+
+
+# -- safety ---------------------------------------------------------------------------------
+
+def test_separation_has_hysteresis_and_the_watchdog_trips_on_silence():
+    s = Separation(0.2, 0.1)
+    assert [s.update(d) for d in (0.6, 0.19, 0.25, 0.29, 0.31, 0.5)] == [None, "trip", None, None, "clear", None]
+    assert Separation().update(float("nan")) == "trip"
+    w = FrameWatchdog(0.2)
+    assert w.frames([0, 40_000_000], 0.0) is None and w.check(0.15) is None and w.check(0.25) == "trip"
+    assert w.frames([80_000_000], 0.3) == "clear"
+    assert w.frames([400_000_000], 0.31) == "trip"  # 320 ms between device stamps
+
+
+# -- scenarios end to end -------------------------------------------------------------------
+
+def _run(ws, script_name, robot, **kw):
+    bundle = load_bundle(ws / "artifacts/bundles/hri-1.0.0.onnx")
+    seg = bundle.manifest["segmentation"]
+    script = load_script(SCENARIOS / script_name)
+    source = SimSource(script.subject, seed=0)
+    transcript = io.StringIO()
+    runtime = Runtime(bundle, source, robot, load_tasks(), load_mapping(), seg["thresholds"], seg["w"], seg["k_s"],
+                      transcript=transcript, script=ScriptRunner(script, source.cue), config=DeployConfig(max_s=150), **kw)
+    stats = runtime.run()
+    entries = [json.loads(line) for line in transcript.getvalue().splitlines()]
+    return runtime, stats, entries
+
+
+def _flange(joints):
+    """Where the R800's flange is at ``joints`` (the robot under test is disconnected by now)."""
+    robot = open_robot("sim")
+    robot.connect()
+    position, _ = robot.forward(joints)
+    robot.disconnect()
+    return np.asarray(position)
+
+
+def _causes(entries):
+    return [(e["source"], e["target"]) for e in entries if e["type"] == "transition"]
+
+
+def test_a_scripted_worker_gets_the_screwdriver_from_the_simulated_iiwa(deploy_workspace, tmp_path):
+    robot = open_robot("sim", 0.1)
+    snapshot = tmp_path / "iiwa.png"
+    runtime, stats, entries = _run(deploy_workspace, "bring-tool.yaml", robot, snapshot=snapshot)
+    assert runtime.script.done and runtime.now < 100
+    assert _causes(entries) == [("idle", "offering"), ("offering", "validating"), ("validating", "offering"),
+                                ("offering", "validating"), ("validating", "offering"), ("offering", "validating"),
+                                ("validating", "moving"), ("moving", "idle")]
+    moves = [e for e in entries if e["type"] == "robot" and e["command"] == "move"]
+    assert [m["pose"] for m in moves] == ["screwdriver"]
+    target = load_tasks().poses["screwdriver"].position
+    assert np.linalg.norm(_flange(robot.state().joints) - target) < 0.005  # the flange is at the taught pose
+    assert snapshot.stat().st_size > 5000
+    summary = stats.summary()
+    assert summary["gesture_to_command_ms"]["p99"] < 50 and summary["frames"] > 1000
+    assert runtime.prtm.rejected == 0
+
+
+def test_stop_during_the_motion_stops_the_robot_short_of_its_target(deploy_workspace):
+    robot = open_robot("sim", 0.1)
+    runtime, _, entries = _run(deploy_workspace, "stop-during-motion.yaml", robot)
+    commands = [e["command"] for e in entries if e["type"] == "robot"]
+    assert commands[-2:] == ["move", "stop"] or commands[-3:-1] == ["move", "stop"]
+    state = robot.state()
+    assert state.motion == "idle" and state.pose == "hex_key" and runtime.prtm.state == "idle"
+    assert np.linalg.norm(_flange(state.joints) - load_tasks().poses["hex_key"].position) > 0.05
+
+
+def test_the_same_scenario_against_the_kuka_sunrise_protocol(deploy_workspace):
+    with FakeKstServer(motion_s=0.2) as server:
+        robot = open_robot(f"kst://127.0.0.1:{server.port}", 0.1)
+        runtime, _, entries = _run(deploy_workspace, "bring-tool.yaml", robot)
+        deadline = time.monotonic() + 5
+        while "end" not in server.received and time.monotonic() < deadline:  # the server thread reads the last line
+            time.sleep(0.01)
+        received = list(server.received)
+    joints = load_tasks().poses["screwdriver"].joints
+    jp = "jp_" + "".join(f"{q!r}_" for q in joints)
+    assert received[0] == "getJointsPositions"
+    start = received.index("jRelVel_0.1_")
+    assert received[start:start + 3] == ["jRelVel_0.1_", jp, "doPTPinJS"]
+    assert received.count("doPTPinJS") == 1 and received[-1] == "end"
+    assert ("moving", "idle") in _causes(entries)
+
+
+def test_deploy_command_writes_transcript_recording_and_refuses_bad_input(deploy_workspace, tmp_path):
+    log = tmp_path / "run.jsonl"
+    code, out, err = run_hri("deploy", "--script", SCENARIOS / "bring-tool.yaml", "--robot", "dry", "--screen", "none",
+                             "--log", log, "--record", cwd=deploy_workspace, timeout=300)
+    assert code == 0, err
+    assert "move screwdriver" in out and "gesture to robot command p99" in out
+    entries = [json.loads(line) for line in log.read_text().splitlines()]
+    assert {"gesture", "transition", "say", "robot", "event"} <= {e["type"] for e in entries}
+    assert json.loads(log.with_suffix(".summary.json").read_text())["frames"] > 1000
+    from pipeline.recording.reader import read_recording
+
+    recorded = next(p for p in (deploy_workspace / "recordings/A").glob("*.mcap") if "2026010" not in p.name)
+    rec = read_recording(recorded)
+    kinds = {a.kind for a in rec.annotations}
+    assert {"live-gesture", "live-transition", "live-robot"} <= kinds and len(rec.imu["torso"]) > 1000
+    for args, needle in [(("--robot", "kst://127.0.0.1:1"), "unreachable"), (("--robot", "teleport"), "unknown robot"),
+                         (("--gestures", tmp_path / "none.yaml"), "not found"),
+                         (("--source", f"replay:{tmp_path / 'missing.mcap'}"), "missing.mcap")]:
+        code, _, err = run_hri("deploy", "--screen", "none", "--duration", "1", *args, cwd=deploy_workspace, timeout=120)
+        assert code == 1 and needle in err and "Traceback" not in err, err
+
+
+@needs_chromium
+def test_the_screen_follows_the_prtm_in_chromium(deploy_workspace, tmp_path):
+    """The page a worker sees, loaded in headless Chromium, changes as the PRTM moves."""
+    bundle = load_bundle(deploy_workspace / "artifacts/bundles/hri-1.0.0.onnx")
+    seg = bundle.manifest["segmentation"]
+    script = load_script(SCENARIOS / "bring-tool.yaml")
+    source = SimSource(script.subject, seed=0)
+    screen = Screen().start()
+    runtime = Runtime(bundle, source, open_robot("dry"), load_tasks(), load_mapping(), seg["thresholds"], seg["w"], seg["k_s"],
+                      screen=screen, script=ScriptRunner(script, source.cue))
+    runtime.start()
+    until = source.now_ns()
+    seen = []
+    try:
+        for wanted in ("offering", "validating"):
+            while runtime.prtm.state != wanted:
+                until += 40_000_000
+                runtime.step(source.read(until))
+            seen.append(dump_dom(screen.url, str(tmp_path / "profile")))
+    finally:
+        runtime.close()
+    offering, validating = seen
+    assert offering.text["mode"] == "offering" and offering.options == [("BRING", "highlighted"), ("KINESTHETIC", "")]
+    assert offering.text["gesture"] == "DG1" and offering.text["message"] == "BRING?"
+    assert validating.text["mode"] == "validating" and validating.text["message"] == "BRING. Validate?"
+    assert validating.text["gesture"] == "SG7" and int(validating.version) > int(offering.version)
+
+
+def test_the_live_runtime_imports_nothing_from_training():
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    code = ("import sys, pipeline.runtime.deploy, pipeline.runtime.robots.kst, pipeline.runtime.robots.dry, "
+            "pipeline.runtime.screen, pipeline.sim.source, cli.deploy; "
+            "heavy = {'torch', 'sklearn', 'deap', 'pandas', 'skl2onnx', 'aeon'} & set(sys.modules); assert not heavy, heavy")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_a_dropped_robot_link_is_a_safe_stop_then_a_reconnect_and_nothing_is_resent(deploy_workspace):
+    bundle = load_bundle(deploy_workspace / "artifacts/bundles/hri-1.0.0.onnx")
+    seg = bundle.manifest["segmentation"]
+    steps = list(load_script(SCENARIOS / "bring-tool.yaml").steps[:-1]) + [parse_script({"steps": [{"wait": 8.0}]}, "s").steps[0]]
+    script = type(load_script(SCENARIOS / "bring-tool.yaml"))("drop", "A", tuple(steps))
+    source = SimSource("A", seed=0)
+    transcript = io.StringIO()
+    with FakeKstServer(mode="drop") as server:
+        robot = open_robot(f"kst://127.0.0.1:{server.port}", 0.1)
+        runtime = Runtime(bundle, source, robot, load_tasks(), load_mapping(), seg["thresholds"], seg["w"], seg["k_s"],
+                          transcript=transcript, script=ScriptRunner(script, source.cue), config=DeployConfig(max_s=150))
+        runtime.run()
+        received, connections = list(server.received), server.connections
+    entries = [json.loads(line) for line in transcript.getvalue().splitlines()]
+    assert ("moving", "safe") in _causes(entries) and ("safe", "idle") in _causes(entries)
+    assert any(e["type"] == "say" and e["text"].startswith("Safety stop") for e in entries)
+    assert received.count("doPTPinJS") == 1 and connections >= 2  # reconnected, never resent
+    assert runtime.prtm.state == "idle"
