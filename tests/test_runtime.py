@@ -332,7 +332,7 @@ def test_the_same_scenario_against_the_kuka_sunrise_protocol(deploy_workspace):
     assert ("moving", "idle") in _causes(entries)
 
 
-def test_deploy_command_writes_transcript_recording_and_refuses_bad_input(deploy_workspace, tmp_path):
+def test_deploy_command_writes_transcript_recording_and_refuses_bad_input(deploy_workspace, tmp_path, partial_file):
     log = tmp_path / "run.jsonl"
     code, out, err = run_hri("deploy", "--script", SCENARIOS / "bring-tool.yaml", "--robot", "dry", "--screen", "none",
                              "--log", log, "--record", cwd=deploy_workspace, timeout=300)
@@ -349,7 +349,8 @@ def test_deploy_command_writes_transcript_recording_and_refuses_bad_input(deploy
     assert {"live-gesture", "live-transition", "live-robot"} <= kinds and len(rec.imu["torso"]) > 1000
     for args, needle in [(("--robot", "kst://127.0.0.1:1"), "unreachable"), (("--robot", "teleport"), "unknown robot"),
                          (("--gestures", tmp_path / "none.yaml"), "not found"),
-                         (("--source", f"replay:{tmp_path / 'missing.mcap'}"), "missing.mcap")]:
+                         (("--source", f"replay:{tmp_path / 'missing.mcap'}"), "missing.mcap"),
+                         (("--source", f"replay:{partial_file.path}"), "trained on layout 'technaid-5'")]:
         code, _, err = run_hri("deploy", "--screen", "none", "--duration", "1", *args, cwd=deploy_workspace, timeout=120)
         assert code == 1 and needle in err and "Traceback" not in err, err
 
