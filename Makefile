@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 EXTRAS := train,sim,dev
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test install clean-demo
+.PHONY: demo test install repro
 
 install: $(STAMP)
 
@@ -15,39 +15,20 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[$(EXTRAS)]"
 	touch $(STAMP)
 
-# The main job on the built-in simulator, end to end as far as the pipeline goes.
-demo: install
-	for s in A B C D E F G; do $(BIN)/hri record --subject $$s --protocol full || exit 1; done
-	$(BIN)/hri recordings ls
-	$(BIN)/hri recordings info $$(ls recordings/C/*.mcap | tail -1)
-	$(BIN)/hri plot recording $$(ls recordings/C/*.mcap | tail -1) --start 20 --seconds 60 --out artifacts/plots/C-session.png
-	rm -f artifacts/demo/C.parquet && mkdir -p artifacts/demo
-	$(BIN)/hri recordings export $$(ls recordings/C/*.mcap | tail -1) --out artifacts/demo/C.parquet
-	# a recorder killed mid-session: the truncated copy gives back every complete chunk
-	rm -f artifacts/demo/killed.mcap artifacts/demo/recovered.mcap
-	head -c 20000000 $$(ls recordings/C/*.mcap | tail -1) > artifacts/demo/killed.mcap
-	$(BIN)/hri recordings recover artifacts/demo/killed.mcap --out artifacts/demo/recovered.mcap
-	# segmentation by motion (paper section 2): Table 1 on subjects A-G
-	for s in A B C D E F G; do $(BIN)/hri record --subject $$s --protocol segmentation || exit 1; done
-	$(BIN)/hri calibrate --subject C --plot
-	$(BIN)/hri plot segments $$(ls recordings/C/*.mcap | tail -1) --start 20 --seconds 60
-	$(BIN)/hri eval segmentation --subjects A,B,C,D,E,F,G --experts A,B
-	# gesture datasets (sections 2.2, 4.3) from the full sessions, segmented by motion with the
-	# experts' thresholds: the paper calibrated on A and B only
-	$(BIN)/hri calibrate --subject experts --from A,B
-	$(BIN)/hri dataset build --segmentation motion --calibration artifacts/calibration/experts.json
-	$(BIN)/hri dataset info
-	$(BIN)/hri plot dg --label DG2 --subject A
-	# classifiers (section 4.4): train on the experts, Table 2 on A-G
-	$(BIN)/hri train --subjects A,B
-	$(BIN)/hri eval --train A,B
-	# the bundle for the cell PC (section 3): one ONNX file, verified before use
-	$(BIN)/hri export
-	$(BIN)/hri bundle inspect $$(ls -t artifacts/bundles/*.onnx | head -1)
-	$(BIN)/hri bundle verify $$(ls -t artifacts/bundles/*.onnx | head -1)
-	# the live runtime in simulation: a scripted worker asks for the screwdriver (section 3)
-	$(BIN)/hri deploy --script scenarios/bring-tool.yaml --screen none --snapshot artifacts/deploy/iiwa-delivered.png
-	@echo "demo done: sessions in recordings/, plots in artifacts/plots/, Table 1 in artifacts/reports/segmentation.md, datasets in artifacts/datasets/, Table 2 in artifacts/reports/eval.md, the bundle in artifacts/bundles/, the deploy transcript and iiwa snapshot in artifacts/deploy/"
+# The whole pipeline as DVC stages (dvc.yaml, params.yaml): reruns only what changed.
+repro: install
+	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/dvc repro
+
+# The main job on the built-in simulator: the pipeline, the paper's two tables, the bundle, and
+# the live runtime with a scripted worker fetching a screwdriver from the simulated iiwa.
+demo: repro
+	@echo; echo "== Table 1: segmentation error (paper section 4.3) =="; sed -n '/^## calibrated on/,/^Paper/p' artifacts/reports/segmentation.md
+	@echo; echo "== Table 2: classification accuracy, hri next to the paper (section 4.4) =="; sed -n '/^## Accuracy/,/^## Timing/p' artifacts/reports/eval.md | sed '$$d'
+	$(BIN)/hri bundle inspect artifacts/bundles/hri-1.0.0.onnx
+	$(BIN)/hri bundle verify artifacts/bundles/hri-1.0.0.onnx
+	$(BIN)/hri deploy artifacts/bundles/hri-1.0.0.onnx --script scenarios/bring-tool.yaml --screen none \
+	  --log artifacts/deploy/bring-tool.jsonl --snapshot artifacts/deploy/iiwa-delivered.png
+	@echo "demo done: Table 1 in artifacts/reports/segmentation.md, Table 2 in artifacts/reports/eval.md, the bundle in artifacts/bundles/, the deploy transcript and the iiwa at the delivered pose in artifacts/deploy/"
 
 test: install
 	bash .ci/install-chromium  # Debian's chromium for the screen tests, when missing (they skip without it)

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.common import console, workspace
+from cli.common import console, params, workspace
 from pipeline.errors import UserError
 
 app = typer.Typer(help="Inspect and verify bundles.", no_args_is_help=True)
@@ -16,7 +16,7 @@ app = typer.Typer(help="Inspect and verify bundles.", no_args_is_help=True)
 
 def export_cmd(
     models: Path | None = typer.Option(None, "--models", help="Trained models (default: artifacts/models)."),
-    model: str = typer.Option("mlp", "--model", help="Which heads go in: mlp (the paper's) or svm."),
+    model: str | None = typer.Option(None, "--model", help="Which heads go in: mlp (the paper's) or svm (default: params.yaml export.model)."),
     version: str | None = typer.Option(None, "--version", help="Semantic version X.Y.Z (default: the newest bundle's, "
                                        "bumped: patch if labels, inputs, layout and features are unchanged, else minor)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds to ship "
@@ -40,6 +40,7 @@ def export_cmd(
     from pipeline.training import labels, select
 
     ws = workspace()
+    model = params().pick(model, "export.model")
     if model not in ("mlp", "svm"):
         raise UserError(f"--model must be mlp or svm, got {model!r}")
     heads, record = store.load(models or ws.artifacts / "models")

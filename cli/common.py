@@ -8,6 +8,7 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from pipeline.params import Params
 from pipeline.workspace import Workspace
 
 console = Console()
@@ -23,6 +24,11 @@ class State:
 
 def workspace() -> Workspace:
     return Workspace.resolve(State.workspace)
+
+
+def params() -> Params:
+    """The workspace's params.yaml over the defaults (pipeline/params.py)."""
+    return Params.load(workspace().root)
 
 
 def progress(transient: bool = False) -> Progress:

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.common import console, progress, workspace
+from cli.common import console, params, progress, workspace
 from pipeline.errors import UserError
 from pipeline.recording.reader import Recording, read_recording
 from pipeline.workspace import Workspace, check_subject
@@ -33,13 +33,13 @@ def gesture_recordings(ws: Workspace, subjects: list[str]) -> list[Recording]:
 
 @app.command("build")
 def build_cmd(
-    subjects: str = typer.Option("A,B,C,D,E,F,G", "--subjects", help="Subjects whose recordings to use, comma-separated."),
-    segmentation: str = typer.Option("oracle", "--segmentation", help="oracle (annotated blocks) or motion (calibrated segmentation)."),
-    calibration: Path | None = typer.Option(None, "--calibration", "-c", help="With motion: one calibration JSON for every "
-                                            "subject (default: each subject's own artifacts/calibration/<subject>.json)."),
-    sg: str = typer.Option("acc,euler", "--sg", help="Quantities of the SG vector, in order (eq. 10-11)."),
-    dg: str = typer.Option("arm_vectors", "--dg", help="arm_vectors (eq. 12) or channels (raw acc/gyr, layouts without orientation)."),
-    eta: str = typer.Option("42", "--eta", help="DG frames after resampling (eq. 13), or auto (the shortest DG)."),
+    subjects: str | None = typer.Option(None, "--subjects", help="Subjects whose recordings to use, comma-separated (default: params.yaml subjects.all)."),
+    segmentation: str | None = typer.Option(None, "--segmentation", help="oracle (annotated blocks) or motion (calibrated segmentation; dataset.segmentation)."),
+    calibration: Path | None = typer.Option(None, "--calibration", "-c", help="With motion: one calibration JSON for every subject "
+                                            "(default: artifacts/calibration/<dataset.calibration>.json; 'own' in params.yaml: each subject's)."),
+    sg: str | None = typer.Option(None, "--sg", help="Quantities of the SG vector, in order (eq. 10-11; dataset.sg)."),
+    dg: str | None = typer.Option(None, "--dg", help="arm_vectors (eq. 12) or channels (raw acc/gyr, layouts without orientation; dataset.dg)."),
+    eta: str | None = typer.Option(None, "--eta", help="DG frames after resampling (eq. 13), or auto (the shortest DG; dataset.eta)."),
 ) -> None:
     """Turn recordings into artifacts/datasets/sg.parquet and dg.parquet.
 
@@ -53,11 +53,19 @@ def build_cmd(
     from pipeline import datasets
     from pipeline.features.spec import FeatureSpec
 
-    ws = workspace()
-    spec = FeatureSpec.from_dict({"sg": [q for q in sg.split(",") if q], "dg": dg,
-                                  "eta": eta if eta == "auto" else _int(eta)}, "options")
-    names = [s for s in subjects.split(",") if s]
+    ws, p = workspace(), params()
+    eta_value = p.get("dataset.eta") if eta is None else (eta if eta == "auto" else _int(eta))
+    spec = FeatureSpec.from_dict({"sg": [q for q in sg.split(",") if q] if sg else p.get("dataset.sg"),
+                                  "dg": p.pick(dg, "dataset.dg"), "eta": eta_value}, "options")
+    names = [s for s in subjects.split(",") if s] if subjects else p.get("subjects.all")
+    segmentation = p.pick(segmentation, "dataset.segmentation")
     recs = gesture_recordings(ws, names)
+    if calibration is None and segmentation == "motion" and p.get("dataset.calibration") != "own":
+        calibration = calibration_path(ws, p.get("dataset.calibration"))
+        if not calibration.is_file():
+            raise UserError(f"calibration not found: {calibration} (make it with: hri calibrate --subject "
+                            f"{p.get('dataset.calibration')} --from {','.join(p.get('subjects.experts'))}; "
+                            "or build with --segmentation oracle)")
     shared = load_calibration(calibration) if calibration else None
     with progress(transient=True) as bar:
         task = bar.add_task("features", total=len(recs))

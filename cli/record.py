@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, err_console, progress, workspace
+from cli.common import console, err_console, params, progress, workspace
 from pipeline.errors import UserError
 from pipeline.protocol import load_protocol
 from pipeline.recorder import completed_steps, record_session
@@ -25,7 +25,7 @@ def record(
     out: Path | None = typer.Option(None, "--out", "-o", help="New recording (default: recordings/<subject>/<UTC time>.mcap)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the subject's newest recording of this protocol in a new file."),
     realtime: bool = typer.Option(False, "--realtime", help="Pace sim and replay sources at the recorded rate (25 Hz)."),
-    seed: int = typer.Option(0, "--seed", help="Simulator seed: the same subject and seed give identical files."),
+    seed: int | None = typer.Option(None, "--seed", help="Simulator seed: the same subject and seed give identical files (default: params.yaml record.seed)."),
     uwb: str | None = typer.Option(None, "--uwb", help="Merge KIO UWB fixes from tcp://HOST:PORT or serial:///dev/ttyUSB0."),
     driver: str | None = typer.Option(None, "--driver", help="Tech-MCS driver adapter, package.module:Class."),
     speech: bool = typer.Option(True, "--speech/--no-speech", help="Speak prompts with espeak-ng when installed (live or --realtime only)."),
@@ -38,6 +38,7 @@ def record(
     Example: hri record --subject C --source sim --protocol full
     """
     check_subject(subject)
+    seed = params().pick(seed, "record.seed")
     proto = load_protocol(protocol)
     ws = workspace()
     first, resumed_from = 0, None

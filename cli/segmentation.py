@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, progress, workspace
+from cli.common import console, params, progress, workspace
 from pipeline.errors import UserError
 from pipeline.fileio import write_atomic, write_json
 from pipeline.recording.reader import Recording, read_recording
@@ -46,14 +46,15 @@ def calibrate_cmd(
     subject: str = typer.Option(..., "--subject", "-s", help="Whose thresholds (also the output name)."),
     recording: list[Path] = typer.Option(None, "--recording", "-r", help="Recording(s) with calibration blocks (default: the subject's newest)."),
     pooled: str | None = typer.Option(None, "--from", help="Pool the newest calibration blocks of these subjects, e.g. A,B "
-                                      "(the paper's shared calibration; --subject then names the result, e.g. experts)."),
+                                      "(the paper's shared calibration; --subject names the result). Default: the subject's own, "
+                                      "and for params.yaml's dataset.calibration name (experts) its subjects.experts."),
     plot: bool = typer.Option(False, "--plot", help="Also write the GA convergence curve (PNG)."),
-    w: int = typer.Option(20, "--w", min=1, help="Sliding window, frames (eq. 1)."),
-    k_s: float = typer.Option(3.0, "--k-s", min=0.0, help="Threshold sensitivity (eq. 3)."),
-    population: int = typer.Option(100, "--population", min=2, help="GA population."),
-    mutation: float = typer.Option(0.075, "--mutation", min=0.0, max=1.0, help="GA per-gene mutation probability."),
-    generations: int = typer.Option(40, "--generations", min=1, help="GA generations."),
-    seed: int = typer.Option(0, "--seed", help="GA seed."),
+    w: int | None = typer.Option(None, "--w", min=1, help="Sliding window, frames (eq. 1; default: params.yaml segmentation.w)."),
+    k_s: float | None = typer.Option(None, "--k-s", min=0.0, help="Threshold sensitivity (eq. 3; segmentation.k_s)."),
+    population: int | None = typer.Option(None, "--population", min=2, help="GA population (segmentation.ga.population)."),
+    mutation: float | None = typer.Option(None, "--mutation", min=0.0, max=1.0, help="GA per-gene mutation probability (segmentation.ga.mutation)."),
+    generations: int | None = typer.Option(None, "--generations", min=1, help="GA generations (segmentation.ga.generations)."),
+    seed: int | None = typer.Option(None, "--seed", help="GA seed (segmentation.ga.seed)."),
 ) -> None:
     """Find the subject's motion thresholds t0 with the GA on the calibration blocks.
 
@@ -67,13 +68,22 @@ def calibrate_cmd(
     check_subject(subject)
     if recording and pooled:
         raise UserError("give either --recording or --from, not both")
-    owners = [check_subject(s) for s in pooled.split(",") if s] if pooled else [subject]
+    p = params()
+    if pooled:
+        owners = [check_subject(s) for s in pooled.split(",") if s]
+    else:
+        owners = p.get("subjects.experts") if subject == p.get("dataset.calibration") and not recording else [subject]
     recs = [read_recording(p) for p in recording] if recording else [
         _with_kinds(ws, s, {"calibration-static", "calibration-motion"}) for s in owners]
-    cal = calibrate(recs, subject, MotionParams(w, k_s, population, mutation, generations, seed))
+    motion = MotionParams(p.pick(w, "segmentation.w"), p.pick(k_s, "segmentation.k_s"), p.pick(population, "segmentation.ga.population"),
+                          p.pick(mutation, "segmentation.ga.mutation"), p.pick(generations, "segmentation.ga.generations"),
+                          p.pick(seed, "segmentation.ga.seed"))
+    cal = calibrate(recs, subject, motion)
     out = write_json(calibration_path(ws, subject), cal.to_json())
+    write_json(out.with_suffix(".convergence.json"),  # DVC plot data: best fitness per generation
+               [{"generation": i, "error": e} for i, e in enumerate(cal.history)])
     console.print(f"subject {subject}: {len(cal.features)} features, calibration error {100 * cal.error:.1f} % after "
-                  f"{generations} generations (first {100 * cal.history[0]:.1f} %)")
+                  f"{motion.generations} generations (first {100 * cal.history[0]:.1f} %)")
     for name, value in zip(cal.features, cal.thresholds):
         console.print(f"  {name:<24} t0 = {value:.4f}")
     if plot:
@@ -116,12 +126,12 @@ def segment_cmd(
 
 
 def eval_segmentation(
-    subjects: str = typer.Option("A,B,C,D,E,F,G", "--subjects", help="Subjects to judge, comma-separated."),
-    experts: str = typer.Option("A,B", "--experts", help="Whose calibration data the shared models use (the paper: A,B)."),
-    w: int = typer.Option(20, "--w", min=1, help="Sliding window, frames."),
-    k_s: float = typer.Option(3.0, "--k-s", help="Threshold sensitivity."),
-    tolerance: int = typer.Option(5, "--tolerance", help="Overlaps shorter than this many frames are boundary jitter."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the GA and the baselines."),
+    subjects: str | None = typer.Option(None, "--subjects", help="Subjects to judge, comma-separated (default: params.yaml subjects.all)."),
+    experts: str | None = typer.Option(None, "--experts", help="Whose calibration data the shared models use (subjects.experts; the paper: A,B)."),
+    w: int | None = typer.Option(None, "--w", min=1, help="Sliding window, frames (segmentation.w)."),
+    k_s: float | None = typer.Option(None, "--k-s", help="Threshold sensitivity (segmentation.k_s)."),
+    tolerance: int | None = typer.Option(None, "--tolerance", help="Overlaps shorter than this many frames are boundary jitter (segmentation.tolerance)."),
+    seed: int | None = typer.Option(None, "--seed", help="Seed of the GA and the baselines (segmentation.ga.seed)."),
 ) -> None:
     """Reproduce Table 1: unsupervised vs ANN vs LSTM segmentation error per subject.
 
@@ -134,19 +144,27 @@ def eval_segmentation(
     from pipeline.plots import save_figure
     from pipeline.segmentation.evaluation import markdown, steps, sweep_figure, table1
 
-    ws = workspace()
-    names = [check_subject(s) for s in subjects.split(",") if s]
+    ws, p = workspace(), params()
+    names = [check_subject(s) for s in subjects.split(",") if s] if subjects else p.get("subjects.all")
+    experts_list = [e for e in experts.split(",") if e] if experts else p.get("subjects.experts")
     sessions = {s: _with_kinds(ws, s, {"calibration-static", "calibration-motion", "composed"}) for s in names}
-    params = MotionParams(w=w, k_s=k_s, seed=seed)
+    motion = MotionParams(w=p.pick(w, "segmentation.w"), k_s=p.pick(k_s, "segmentation.k_s"),
+                          population=p.get("segmentation.ga.population"), mutation=p.get("segmentation.ga.mutation"),
+                          generations=p.get("segmentation.ga.generations"), seed=p.pick(seed, "segmentation.ga.seed"))
     with progress(transient=True) as bar:
         task = bar.add_task("Table 1", total=steps(len(names)))
-        result = table1(sessions, [e for e in experts.split(",") if e], params, tolerance=tolerance,
+        result = table1(sessions, experts_list, motion, tolerance=p.pick(tolerance, "segmentation.tolerance"),
                         on_progress=lambda: bar.advance(task))
     result["recordings"] = {s: str(r.path) for s, r in sessions.items()}
     reports = ws.artifacts / "reports"
     text = markdown(result)
     write_atomic(reports / "segmentation.md", lambda tmp: tmp.write_text(text))
     write_json(reports / "segmentation.json", result)
+    write_json(reports / "segmentation-metrics.json", {  # flat, for dvc metrics
+        f"{mode}.{method}.{subject}": cell["error"]
+        for mode, methods in result["modes"].items() for method, cells in methods.items() for subject, cell in cells.items()
+    } | {f"sweep.w{w}": s["mean"] for w, s in result["sweep"].items()} | {"best_w": int(result["best_w"])})
+    write_json(reports / "segmentation-sweep.json", [{"w": int(w), "error": s["mean"]} for w, s in result["sweep"].items()])
     save_figure(sweep_figure(result), reports / "segmentation-sweep.png")
     print(text)
     print(reports / "segmentation.md")

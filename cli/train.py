@@ -5,13 +5,24 @@ from __future__ import annotations
 import numpy as np
 import typer
 
-from cli.common import console, progress, workspace
+from cli.common import console, params, progress, workspace
 from pipeline.errors import UserError
 from pipeline.workspace import Workspace, check_subject
 
 
 def _subjects(text: str) -> list[str]:
     return [check_subject(s) for s in text.split(",") if s]
+
+
+def train_params(optimizer: str | None, seed: int | None):
+    """The classifiers' knobs: these options, else params.yaml's train section."""
+    from pipeline.params import hidden
+    from pipeline.training import TrainParams
+
+    p = params()
+    return TrainParams(sg_hidden=hidden(p.get("train.sg.hidden")), dg_hidden=hidden(p.get("train.dg.hidden")),
+                       optimizer=p.pick(optimizer, "train.optimizer"), patience=p.get("train.patience"),
+                       validation=p.get("train.validation"), max_iter=p.get("train.max_iter"), seed=p.pick(seed, "train.seed"))
 
 
 def _datasets(ws: Workspace):
@@ -22,10 +33,10 @@ def _datasets(ws: Workspace):
 
 
 def train_cmd(
-    subjects: str = typer.Option("A,B", "--subjects", help="Whose samples to train on (the paper: the experts A,B)."),
+    subjects: str | None = typer.Option(None, "--subjects", help="Whose samples to train on (default: params.yaml subjects.train; the paper: A,B)."),
     model: str = typer.Option("all", "--model", help="mlp, svm or all."),
-    optimizer: str = typer.Option("scg", "--optimizer", help="scg (Moller's scaled conjugate gradient, as the paper) or adam."),
-    seed: int = typer.Option(0, "--seed", help="Seed of the initial weights, the validation split and the SVM."),
+    optimizer: str | None = typer.Option(None, "--optimizer", help="scg (Moller's scaled conjugate gradient, as the paper) or adam (train.optimizer)."),
+    seed: int | None = typer.Option(None, "--seed", help="Seed of the initial weights, the validation split and the SVM (train.seed)."),
 ) -> None:
     """Train the SG (30-50-8) and DG (504-20-4) classifiers and store them in artifacts/models/.
 
@@ -36,15 +47,15 @@ def train_cmd(
     """
     from pipeline.fileio import sha256_file
     from pipeline.models import store
-    from pipeline.training import METHODS, TrainParams, fit_head, labels, select
+    from pipeline.training import METHODS, fit_head, labels, select
 
     ws = workspace()
     methods = METHODS if model == "all" else (model,)
     if any(m not in METHODS for m in methods):
         raise UserError(f"--model must be mlp, svm or all, got {model!r}")
-    names = _subjects(subjects)
+    names = _subjects(subjects) if subjects else params().get("subjects.train")
     sg, dg = _datasets(ws)
-    params = TrainParams(optimizer=optimizer, seed=seed)
+    params_ = train_params(optimizer, seed)
     heads = []
     with progress() as bar:
         task = bar.add_task("train", total=2 * len(methods))
@@ -54,10 +65,10 @@ def train_cmd(
                 raise UserError(f"the {kind.upper()} dataset has no samples of {', '.join(names)}")
             for method in methods:
                 bar.update(task, description=f"{kind.upper()} {method}")
-                heads.append(fit_head(kind, method, ds.x[rows], labels(ds)[rows], params, ds.meta["eta"]))
+                heads.append(fit_head(kind, method, ds.x[rows], labels(ds)[rows], params_, ds.meta["eta"]))
                 bar.advance(task)
     folder = ws.artifacts / "models"
-    record = {"subjects": names, "params": vars(params), "feature_spec": sg.meta["spec"], "eta": dg.meta["eta"],
+    record = {"subjects": names, "params": vars(params_), "feature_spec": sg.meta["spec"], "eta": dg.meta["eta"],
               "datasets": {k: sha256_file(ws.artifacts / "datasets" / f"{k}.parquet") for k in ("sg", "dg")}}
     out = store.save(heads, folder, record)
     for h in heads:
@@ -68,11 +79,11 @@ def train_cmd(
 
 def eval_cmd(
     ctx: typer.Context,
-    train: str = typer.Option("A,B", "--train", help="Training subjects for the Table 2 layout."),
+    train: str | None = typer.Option(None, "--train", help="Training subjects for the Table 2 layout (default: params.yaml subjects.train)."),
     subjects: str | None = typer.Option(None, "--subjects", help="Subjects to test (default: all in the datasets)."),
     leave_subject_out: bool = typer.Option(False, "--leave-subject-out", help="For each subject, train on all others and test on it."),
-    baselines: bool = typer.Option(True, "--baselines/--no-baselines", help="Also run RF (SG), 1-NN DTW and MiniRocket (DG)."),
-    seed: int = typer.Option(0, "--seed", help="Seed of every model."),
+    baselines: bool | None = typer.Option(None, "--baselines/--no-baselines", help="Also run RF (SG), 1-NN DTW and MiniRocket (DG) (eval.baselines)."),
+    seed: int | None = typer.Option(None, "--seed", help="Seed of every model (eval.seed)."),
 ) -> None:
     """Table 2: SG and DG accuracy per subject for MLP and SVM, with the baselines.
 
@@ -91,7 +102,6 @@ def eval_cmd(
     from pipeline.fileio import write_atomic, write_json
     from pipeline.plots import save_figure
     from pipeline.recording.reader import read_recording
-    from pipeline.training import TrainParams
 
     ws = workspace()
     sg, dg = _datasets(ws)
@@ -105,15 +115,18 @@ def eval_cmd(
             if any(a.kind == "composed" for a in rec.annotations):
                 composed[s] = composed_vectors(rec, spec, dg.meta["eta"])
                 break
-    params = TrainParams(seed=seed)
+    p = params()
+    params_ = train_params(None, p.pick(seed, "eval.seed"))
+    baselines = p.pick(baselines, "eval.baselines")
+    train_subjects = _subjects(train) if train else p.get("subjects.train")
     with progress(transient=True) as bar:
         task = bar.add_task("eval", total=None)
         tick = lambda what: bar.update(task, description=what, advance=1)  # noqa: E731
         if leave_subject_out:
-            result = classification.leave_subject_out(sg, dg, tested, params=params, baselines=baselines,
+            result = classification.leave_subject_out(sg, dg, tested, params=params_, baselines=baselines,
                                                       composed=composed, on_progress=tick)
         else:
-            result = classification.table2(sg, dg, _subjects(train), tested, params=params, baselines=baselines,
+            result = classification.table2(sg, dg, train_subjects, tested, params=params_, baselines=baselines,
                                            composed=composed, on_progress=tick)
     reports = ws.artifacts / "reports"
     name = "eval-loso" if leave_subject_out else "eval"

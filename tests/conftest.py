@@ -228,7 +228,7 @@ def gesture_workspace(tmp_path_factory) -> Path:
         {"composed": {"sequences": [["DG1", "SG2"], ["DG3", "SG7"]], "repetitions": 4, "step_s": 12}}]})
     for subject in ("A", "B", "C"):
         simulate(root / "recordings" / subject / "20260105T090000Z.mcap", subject, proto)
-    code, _, err = run_hri("dataset", "build", "--subjects", "A,B,C", cwd=root, timeout=120)
+    code, _, err = run_hri("dataset", "build", "--subjects", "A,B,C", "--segmentation", "oracle", cwd=root, timeout=120)
     assert code == 0, err
     return root
 

@@ -93,7 +93,7 @@ def test_cli_pooled_calibration_segments_everyone(ws):
 
 
 def test_cli_build_info_and_plot(ws):
-    code, out, err = run_hri("dataset", "build", "--subjects", "A,C", cwd=ws, timeout=120)
+    code, out, err = run_hri("dataset", "build", "--subjects", "A,C", "--segmentation", "oracle", cwd=ws, timeout=120)
     assert code == 0, err
     assert (ws / "artifacts/datasets/sg.parquet").exists() and (ws / "artifacts/datasets/dg.parquet").exists()
     code, out, err = run_hri("dataset", "info", cwd=ws)
@@ -117,7 +117,7 @@ def test_foreign_and_corrupt_datasets_are_refused(tmp_path, ws):
 
 
 def test_subject_without_gesture_recordings_and_dg_without_truth(ws, tmp_path):
-    code, _, err = run_hri("dataset", "build", "--subjects", "Q", cwd=ws)
+    code, _, err = run_hri("dataset", "build", "--subjects", "Q", "--segmentation", "oracle", cwd=ws)
     assert code == 1 and "--protocol gestures" in err
     with pytest.raises(UserError, match="unknown segmentation"):
         datasets.gesture_blocks(_recs(ws)[0], "psychic")
