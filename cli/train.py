@@ -25,6 +25,14 @@ def train_params(optimizer: str | None, seed: int | None):
                        validation=p.get("train.validation"), max_iter=p.get("train.max_iter"), seed=p.pick(seed, "train.seed"))
 
 
+def _dataset_calibrations(ws: Workspace, ds) -> dict:
+    """Each subject's calibration the dataset was segmented with (its ``calibration`` column)."""
+    from cli.segmentation import calibration_path, load_calibration
+
+    names = dict(zip(ds.columns.get("subject", []), ds.columns.get("calibration", [])))
+    return {s: load_calibration(calibration_path(ws, name)) for s, name in names.items()}
+
+
 def _datasets(ws: Workspace):
     from pipeline import datasets
 
@@ -109,11 +117,12 @@ def eval_cmd(
     tested = _subjects(subjects) if subjects else everyone
     spec = FeatureSpec.from_dict(dg.meta["spec"], "dataset metadata")
     composed = {}
+    calibrations = _dataset_calibrations(ws, sg) if sg.meta.get("mode") == "motion" else {}
     for s in tested:
         for path in reversed(ws.subject_recordings(s)):
             rec = read_recording(path)
             if any(a.kind == "composed" for a in rec.annotations):
-                composed[s] = composed_vectors(rec, spec, dg.meta["eta"])
+                composed[s] = composed_vectors(rec, spec, dg.meta["eta"], calibrations.get(s))
                 break
     p = params()
     params_ = train_params(None, p.pick(seed, "eval.seed"))

@@ -13,6 +13,8 @@ Where each gesture's block comes from (``mode``):
   step's last 60 % (the pose is held by then); DG steps then need ``motion``.
 - ``motion`` (how the live system sees data): the calibrated segmentation's block of
   the right kind (static for SG, dynamic for DG) that overlaps the step most.
+
+Composed gestures with ground truth add their DG and SG as samples too (``origin`` composed).
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ class GestureBlock:
     repetition: int
     start_ns: int
     stop_ns: int
+    origin: str = "step"  # a prompted SG/DG step, or part of a composed gesture
 
 
 def _overlap(a0: int, a1: int, b0: int, b1: int) -> int:
@@ -52,9 +55,21 @@ def _overlap(a0: int, a1: int, b0: int, b1: int) -> int:
 
 
 def _best(step, candidates: list[tuple[int, int]]) -> tuple[int, int] | None:
-    scored = [(_overlap(step.start_ns, step.stop_ns, s, e), s, e) for s, e in candidates]
+    """The candidate span overlapping ``step`` (anything with start_ns, stop_ns, or a pair) most."""
+    start, stop = (step.start_ns, step.stop_ns) if hasattr(step, "start_ns") else step
+    scored = [(_overlap(start, stop, s, e), s, e) for s, e in candidates]
     best = max(scored, default=(0, 0, 0))
     return (best[1], best[2]) if best[0] > 0 else None
+
+
+def _motion_spans(rec: Recording, calibration) -> list[tuple[int, int, bool]]:
+    """(start_ns, stop_ns, dynamic) of every block the calibrated segmentation finds."""
+    from pipeline.segmentation.session import segment
+
+    table, blocks = segment(rec, calibration)
+    last = len(table.stamp_ns) - 1
+    return [(int(table.stamp_ns[min(a, last)]), int(table.stamp_ns[min(b, last)]), bool(d))
+            for a, b, d in zip(blocks.start, blocks.stop, blocks.dynamic)]
 
 
 def _truth(rec: Recording) -> dict[tuple[str, str], list[tuple[int, int]]]:
@@ -66,18 +81,34 @@ def _truth(rec: Recording) -> dict[tuple[str, str], list[tuple[int, int]]]:
     return truth
 
 
-def composed_vectors(rec: Recording, spec: FeatureSpec, eta: int) -> tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]:
-    """DG and SG vectors of each composed gesture (Fig. 9) from its truth blocks, with its (DG, SG) labels."""
+def _composed_blocks(rec: Recording, spans: list[tuple[int, int, bool]] | None):
+    """(DG label, SG label, repetition, DG block, SG block) of each composed step with ground truth.
+
+    The blocks are the truth blocks, or with ``spans`` (a segmentation's blocks) the ones that
+    overlap them most: cut as the live recognizer would cut them.
+    """
     truth = _truth(rec)
-    dg_x, sg_x, pairs = [], [], []
     for step in (a for a in rec.annotations if a.kind == "composed"):
         dg, sg = step.label.split("+")
         d = _best(step, truth.get(("dynamic", dg), []))
         g = _best(step, truth.get(("static", sg), []))
+        if spans is not None and d and g:
+            d = _best(d, [(a, b) for a, b, dynamic in spans if dynamic])
+            g = _best(g, [(a, b) for a, b, dynamic in spans if not dynamic])
         if d and g:
-            dg_x.append(dg_vector(rec, *d, spec, eta))
-            sg_x.append(sg_vector(rec, *g, spec))
-            pairs.append((dg, sg))
+            yield dg, sg, step.repetition, d, g
+
+
+def composed_vectors(rec: Recording, spec: FeatureSpec, eta: int,
+                     calibration=None) -> tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]:
+    """DG and SG vectors of each composed gesture (Fig. 9), with its (DG, SG) labels; blocks as
+    :func:`_composed_blocks` finds them (segmented with ``calibration`` when given)."""
+    spans = _motion_spans(rec, calibration) if calibration is not None else None
+    dg_x, sg_x, pairs = [], [], []
+    for dg, sg, _, d, g in _composed_blocks(rec, spans):
+        dg_x.append(dg_vector(rec, *d, spec, eta))
+        sg_x.append(sg_vector(rec, *g, spec))
+        pairs.append((dg, sg))
     return np.asarray(dg_x).reshape(len(pairs), -1), np.asarray(sg_x).reshape(len(pairs), -1), pairs
 
 
@@ -99,20 +130,19 @@ def gesture_blocks(rec: Recording, mode: str = "oracle", calibration=None) -> li
             if found:
                 out.append(GestureBlock(step.kind, step.label, step.repetition, *found))
     elif mode == "motion":
-        from pipeline.segmentation.session import segment
-
         if calibration is None:
             raise UserError(f"--segmentation motion needs a calibration for subject {rec.subject} (hri calibrate)")
-        table, blocks = segment(rec, calibration)
-        last = len(table.stamp_ns) - 1
-        spans = [(int(table.stamp_ns[min(a, last)]), int(table.stamp_ns[min(b, last)]), bool(d))
-                 for a, b, d in zip(blocks.start, blocks.stop, blocks.dynamic)]
+        spans = _motion_spans(rec, calibration)
         for step in steps:
             found = _best(step, [(s, e) for s, e, d in spans if d == (step.kind == "dg")])
             if found:
                 out.append(GestureBlock(step.kind, step.label, step.repetition, *found))
     else:
         raise UserError(f"unknown segmentation {mode!r}: use {' or '.join(MODES)}")
+    # The DG and SG of composed gestures too: a DG started from a held pose (its B-DG) is
+    # segmented without the transition before it, unlike a DG step's, and the live runtime sees both.
+    for dg, sg, repetition, d, g in _composed_blocks(rec, spans if mode == "motion" else None):
+        out += [GestureBlock("dg", dg, repetition, *d, "composed"), GestureBlock("sg", sg, repetition, *g, "composed")]
     return out
 
 
@@ -149,7 +179,7 @@ def build(recordings: list[Recording], spec: FeatureSpec = FeatureSpec(), mode: 
         cal = calibrations(rec.subject) if (calibrations and mode == "motion") else None
         for b in gesture_blocks(rec, mode, cal):
             info = {"label": b.label, "subject": rec.subject, "repetition": b.repetition, "recording": str(rec.path),
-                    "sha256": sha, "start_ns": b.start_ns, "stop_ns": b.stop_ns}
+                    "sha256": sha, "start_ns": b.start_ns, "stop_ns": b.stop_ns, "origin": b.origin}
             if cal is not None:
                 info["calibration"] = cal.subject
             if b.kind == "sg":

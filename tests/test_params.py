@@ -51,3 +51,20 @@ def test_train_and_eval_take_their_architecture_from_params(gesture_workspace, t
     assert record["subjects"] == ["A"] and record["params"]["dg_hidden"] == [7, 5] and record["params"]["sg_hidden"] == [9]
     code, _, err = run_hri("train", "--subjects", "A,B", "--model", "mlp", cwd=ws, timeout=180)  # the option wins
     assert code == 0 and json.loads((ws / "artifacts/models/training.json").read_text())["subjects"] == ["A", "B"], err
+
+
+def test_dvc_stages_name_known_params_and_run_hri_commands():
+    import subprocess
+
+    stages = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]
+    for name, stage in stages.items():
+        stage = stage.get("do", stage)
+        for key in stage.get("params", []):
+            Params.load(ROOT).get(key)  # KeyError if dvc.yaml names a parameter params.yaml lacks
+        assert stage["cmd"].startswith("hri "), name
+    listed = {p.split("/")[1] for p in stages["dataset"]["deps"] if p.startswith("recordings/")}
+    assert listed == set(DEFAULTS["subjects"]["all"])  # dvc.yaml's file lists follow subjects.all
+    dvc = Path(__import__("sys").executable).with_name("dvc")
+    if dvc.exists():
+        proc = subprocess.run([dvc, "dag", "--md"], cwd=ROOT, capture_output=True, text=True, timeout=120, check=False)
+        assert proc.returncode == 0 and "export" in proc.stdout, proc.stderr

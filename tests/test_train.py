@@ -47,7 +47,9 @@ def test_eval_table2_and_leave_subject_out(ws):
             for s in ("A", "B", "C"):
                 c = result["cells"][kind][method][s]
                 assert 0 <= c["wilson"][0] <= c["accuracy"] <= c["wilson"][1] <= 1
-                assert c["n"] == (4 if s in "AB" else 8) * (8 if kind == "sg" else 4)  # A, B: even repetitions only
+                ds = datasets.load(ws / f"artifacts/datasets/{kind}.parquet")
+                rows = select(ds, [s], "even" if s in "AB" else None)  # A, B: tested on their even repetitions only
+                assert c["n"] == rows.sum() and (s not in "AB" or rows.sum() < select(ds, [s]).sum())
     assert result["composed"]["mlp"]["C"]["n"] == 4
     metrics = json.loads((ws / "artifacts/reports/metrics.json").read_text())
     assert "sg.mlp.C.accuracy" in metrics and "dg.mlp_vs_svm.p" in metrics
@@ -74,3 +76,14 @@ def test_missing_or_damaged_models_and_datasets_are_one_line_errors(ws, tmp_path
     assert code == 1 and "hri dataset build" in err and "Traceback" not in err
     code, _, err = run_hri("train", "--model", "forest", cwd=ws)
     assert code == 1 and "--model" in err
+
+
+def test_composed_gestures_add_their_dg_and_sg_as_samples(ws):
+    """A DG from a held start pose is cut without the transition before it; both kinds are trained on."""
+    for kind in ("sg", "dg"):
+        ds = datasets.load(ws / f"artifacts/datasets/{kind}.parquet")
+        origin = np.asarray(ds.columns["origin"])
+        subjects = np.asarray(ds.columns["subject"])
+        assert all((origin[subjects == s] == "composed").sum() == 4 for s in "ABC")  # 4 composed repetitions
+        labels_ = set(np.asarray(ds.columns["label"])[origin == "composed"])
+        assert labels_ == ({"DG1", "DG3"} if kind == "dg" else {"SG2", "SG7"})
