@@ -11,7 +11,7 @@ from rich.table import Table
 from cli.common import console, workspace
 from pipeline.errors import UserError
 from pipeline.layout import load_layout
-from pipeline.recording import tables
+from pipeline.recording import quality, tables
 from pipeline.recording.reader import read_recording
 from pipeline.recording.recover import recover
 from pipeline.recording.stats import summarize
@@ -83,11 +83,17 @@ def import_(
 ) -> None:
     """Import a table recorded by another system into an hri recording.
 
+    Prints one line per data finding first (NaN/Inf, saturated, frozen, out-of-order,
+    duplicate, gap, missing site: pipeline/recording/quality.py) with its rows and times.
+
     Example: hri recordings import wrist.csv --layout layouts/eaai.yaml --subject S01 --annotations labels.csv
     """
     check_subject(subject)
     lay = load_layout(layout)
-    batch = tables.import_table(data, lay)
+    table = tables.read_table(data)
+    for line in quality.report(quality.check_table(*table, lay)):
+        console.print(f"warning: {data.name}: {line}", markup=False, highlight=False, soft_wrap=True)
+    batch = tables.import_table(data, lay, table)
     stamps = [b.stamp_ns for b in batch.imu]
     ann = tables.import_annotations(annotations, int(stamps[0][0]), int(stamps[0][-1])) if annotations else ()
     target = out or workspace().new_recording(subject)

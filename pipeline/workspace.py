@@ -18,7 +18,7 @@ _SUBJECT = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 
 def check_subject(subject: str) -> str:
     """Subject ids become directory names: letters, digits, '_' and '-' only."""
-    if not _SUBJECT.match(subject or ""):
+    if not _SUBJECT.fullmatch(subject or ""):  # not match: "$" also matches before a final newline
         raise UserError(f"subject id {subject!r} is not allowed: use letters, digits, '_' and '-' (no '/', '..' or spaces)")
     return subject
 

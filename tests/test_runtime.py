@@ -140,6 +140,14 @@ def test_a_robot_fault_is_a_safe_stop_until_cleared_and_then_needs_a_new_validat
     assert p.state == "safe" and not _moves(p)
     p.clear(8.0, "robot link back")
     assert p.state == "idle"
+    p.robot(RobotState(True, "failed", error="link lost"), 8.5)  # the failure lingers after the reconnect
+    assert p.state == "idle"
+    p.command("initialize", 9.0)
+    p.command("validation", 10.0)  # the robot moves home
+    p.robot(RobotState(True, "failed", error="doPTPinJS refused (nak)"), 12.0)  # a fault on a live link
+    assert p.state == "safe"
+    p.gesture("SG4", 13.0)  # Stop acknowledges it
+    assert p.state == "idle" and p.log[-1].cause.endswith("robot fault acknowledged")
 
 
 @settings(max_examples=150, deadline=None)

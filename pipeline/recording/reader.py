@@ -194,4 +194,7 @@ def read_recording(path: str | Path, strict: bool = True) -> Recording:
     result = scan(path, strict=strict)
     if result.problems:
         warnings.warn(f"{result.where()}; read {len(result.chunk_offsets)} intact chunks", stacklevel=2)
+    elif not result.complete:
+        warnings.warn(f"{result.path}: ends at byte {result.size} without its closing records; "
+                      f"read {len(result.chunk_offsets)} intact chunks", stacklevel=2)
     return decode(result)

@@ -64,7 +64,7 @@ class Scan:
     channels: dict[int, tuple[int, str, str, dict[str, str]]] = field(default_factory=dict)
     metadata: list[tuple[str, dict[str, str]]] = field(default_factory=list)
     problems: list[tuple[int, str]] = field(default_factory=list)
-    complete: bool = False  # saw DataEnd: the writer closed the file
+    complete: bool = False  # saw DataEnd and the closing magic: the writer closed the file
     data: bytes = b""
     offsets: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))
     lengths: np.ndarray = field(default_factory=lambda: np.empty(0, np.int64))  # payload bytes
@@ -155,6 +155,8 @@ def _decompress(body: memoryview) -> bytes:
     data = body[pos + 8:pos + 8 + n]
     if len(data) != n:
         raise ValueError("chunk data runs past its record")
+    if pos + 8 + n != len(body):  # a zeroed header (CRC 0 = unchecked) would read as an empty chunk
+        raise ValueError("chunk data does not fill its record")
     if compression == "zstd":
         raw = _zstd().decompress(data, max_output_size=usize)
     elif compression == "lz4":
@@ -248,6 +250,7 @@ def _resync(buf: memoryview, raw: mmap.mmap, start: int) -> int | None:
 
 def _walk(buf: memoryview, raw: mmap.mmap, result: Scan, strict: bool) -> None:
     pos, size = 8, len(buf)
+    prev = 7  # start of the last record read whole: a damaged length there lands mid-record here
     while pos < size:
         try:
             if pos + 8 == size and bytes(buf[pos:]) == MAGIC:
@@ -259,15 +262,18 @@ def _walk(buf: memoryview, raw: mmap.mmap, result: Scan, strict: bool) -> None:
             if op == 0 or op > 0x11 or nxt > size:
                 raise Damaged(pos, "truncated record" if nxt > size and 0 < op <= 0x11 else f"unknown record opcode {op:#x}")
             _record(result, op, pos, buf[pos + 9:nxt])
-            pos = nxt
+            prev, pos = pos, nxt
         except Damaged as exc:
             result.problems.append((exc.offset, exc.why))
             if strict:
                 raise
-            resumed = _resync(buf, raw, exc.offset + 1)
+            # Search from just after the previous record, not from here: if its length was
+            # what is damaged, an intact chunk may start between it and here.
+            resumed = _resync(buf, raw, prev + 1)
             if resumed is None:
-                return
+                break
             pos = resumed
+    result.complete = False  # the closing magic was never reached: the file was cut or its tail is damaged
 
 
 def _fast_chunks(chunks: list[_Chunk], data: bytes, bases: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -69,10 +69,10 @@ def _numeric(df: Any, column: str, path: Path, first: int, unit: str) -> np.ndar
     return values
 
 
-def import_table(path: str | Path, layout: Layout) -> Batch:
-    """Read a table into one Batch of SI frames; every check names the column and rows."""
+def import_table(path: str | Path, layout: Layout, table: tuple[Any, int, str] | None = None) -> Batch:
+    """Read a table (or take ``read_table``'s result) into one Batch of SI frames; every check names the column and rows."""
     path = Path(path)
-    df, first, unit = read_table(path)
+    df, first, unit = table if table is not None else read_table(path)
     if "time" not in df.columns:
         raise UserError(f"{path}: no 'time' column (seconds)")
     wanted = {c.name for c in layout.channels}

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -75,7 +76,8 @@ class RecordingWriter:
         channels = {str(cid): [topic, schema] for cid, topic, schema in self._channel_table()}
         meta.update(layout=layout.to_json(), hri_version=__version__, channels=json.dumps(channels))
         self._mcap.add_metadata(SESSION_METADATA, meta)
-        self._mcap.flush()
+        with self._naming_errors():
+            self._mcap.flush()
         self._seq: dict[int, int] = {}
         self._last_flush_wall = time.monotonic_ns()
         self._last_flush_stamp: int | None = None
@@ -178,9 +180,20 @@ class RecordingWriter:
         if self._pending and self._wall_due():
             self.flush()
 
+    @contextmanager
+    def _naming_errors(self):
+        """A failed write (disk full, file size limit) names this file: the OS error does not."""
+        try:
+            yield
+        except OSError as exc:
+            if exc.filename is None:
+                exc.filename = str(self.path)
+            raise
+
     def flush(self) -> None:
         """Close the current chunk and push it to the disk."""
-        self._mcap.flush()
+        with self._naming_errors():
+            self._mcap.flush()
         self._last_flush_wall = time.monotonic_ns()
         self._pending = False
 
@@ -189,12 +202,13 @@ class RecordingWriter:
         if self.closed:
             return
         self.closed = True
-        try:
-            self._mcap.finish()
-            self._file.flush()
-            os.fsync(self._file.fileno())
-        finally:
-            self._file.close()
+        with self._naming_errors():
+            try:
+                self._mcap.finish()
+                self._file.flush()
+                os.fsync(self._file.fileno())
+            finally:
+                self._file.close()
 
     def __enter__(self) -> RecordingWriter:
         return self

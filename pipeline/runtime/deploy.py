@@ -99,7 +99,7 @@ class Runtime:
         self._shown: dict[str, Any] | None = None
         self._wall_batch = 0.0
         self._reasons: set[str] = set()
-        self._reconnect_at = float("-inf")
+        self._reconnect_at: float | None = None  # when the robot link was lost, or last tried
 
     # -- life cycle -------------------------------------------------------------------------
 
@@ -188,7 +188,11 @@ class Runtime:
             self.stats.frame_ms.append(spent / len(stamps))
 
     def _reconnect(self) -> None:
-        """Try to get the robot link back, every ``reconnect_s``; the PRTM leaves ``safe`` only then."""
+        """Try to get the robot link back ``reconnect_s`` after it was lost, then every ``reconnect_s``
+        (the safe stop stays on the screen and in speech meanwhile); the PRTM leaves ``safe`` only then."""
+        if self._reconnect_at is None:  # just lost
+            self._reconnect_at = self.now
+            return
         if self.now - self._reconnect_at < self.config.reconnect_s:
             return
         self._reconnect_at = self.now
@@ -198,6 +202,7 @@ class Runtime:
             self._log("robot", command="reconnect", error=str(exc))
             return
         self._log("robot", command="reconnect")
+        self._reconnect_at = None
         self._clear("robot link back")
 
     def _safety(self, batch: Batch, stamps: list[int], wall: float) -> None:

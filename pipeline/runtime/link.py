@@ -43,13 +43,20 @@ class Message:
     t: float
 
 
+def _finite(x: int | float) -> bool:
+    try:
+        return math.isfinite(x)
+    except OverflowError:  # an int too large for a float
+        return False
+
+
 def parse(line: bytes, last_seq: int) -> Message:
     """One gesture line, validated; ValueError saying what is wrong."""
     if len(line) > MAX_LINE:
         raise ValueError(f"line of {len(line)} bytes (limit {MAX_LINE})")
     try:
         data = json.loads(line)
-    except (json.JSONDecodeError, UnicodeDecodeError):
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):  # RecursionError: nested too deep
         raise ValueError("not JSON") from None
     if not isinstance(data, dict) or set(data) != {"seq", "gesture", "confidence", "t"}:
         raise ValueError("a gesture message has exactly seq, gesture, confidence and t")
@@ -60,7 +67,7 @@ def parse(line: bytes, last_seq: int) -> Message:
         raise ValueError("gesture must be a short string")
     if isinstance(confidence, bool) or not isinstance(confidence, (int, float)) or not 0.0 <= confidence <= 1.0:
         raise ValueError("confidence must be in [0, 1]")
-    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not _finite(t):
         raise ValueError("t must be a finite number")
     return Message(seq, gesture, float(confidence), float(t))
 
@@ -111,7 +118,7 @@ class PrtmServer:
                 if not authorised:
                     try:
                         authorised = json.loads(line).get("token") == self.token
-                    except (ValueError, AttributeError):
+                    except (ValueError, AttributeError, RecursionError):
                         authorised = False
                     if not authorised:
                         self.malformed += 1

@@ -4,7 +4,8 @@ States: ``idle`` (waiting for Attention), ``offering`` (a layer's options, one p
 time, at most ``passes`` rounds), ``validating`` (the selected option, asked to be validated),
 ``moving`` (the robot on its way to an item's pose), ``hand_guiding`` (kinesthetic mode),
 ``sequence`` (sequence mode: the next task announced, NEXT starts it without validation) and
-``safe`` (stopped by the safety monitor or a robot fault; only ``clear`` leaves it).
+``safe`` (stopped by the safety monitor or a robot fault; ``clear`` leaves it when the condition
+is gone, and a Stop gesture acknowledges a fault of a robot that is still connected).
 
 Rules: nothing moves without a validation (sequence mode excepted); Stop, in any state, stops
 the robot at once and returns to the first layer (idle); a validation not given in time means
@@ -63,7 +64,8 @@ class Prtm:
         self.outbox: list[dict[str, Any]] = []
         self.log: list[Transition] = []
         self.rejected = 0  # gestures that are no command here
-        self.robot_fault = False
+        self.robot_connected = True
+        self.safe_by_robot = False  # in safe because of a robot fault (a Stop acknowledges it), not a safety trip
         self._announce_idle(0.0)
 
     # -- what the recognizer and screen ask -------------------------------------------------
@@ -131,12 +133,15 @@ class Prtm:
             self._next_offer(now)
 
     def robot(self, state: RobotState, now: float) -> None:
-        """The robot's state after its update: arrival ends a motion; a new fault is a safe stop
-        (a fault that persists does not stop again; ``clear`` after a reconnect leaves ``safe``)."""
-        fault = not state.connected or state.motion == "failed"
-        new_fault, self.robot_fault = fault and not self.robot_fault, fault
-        if new_fault:
+        """The robot's state after its update: arrival ends a motion; a lost link, or a failure of
+        the motion or mode asked for, is a safe stop (a failure that lingers in the robot's state
+        afterwards does not stop again; ``clear`` after a reconnect leaves ``safe``)."""
+        lost = self.robot_connected and not state.connected  # the link just went down
+        failed = state.motion == "failed" and self.state in ("moving", "hand_guiding")  # what we asked for failed
+        self.robot_connected = state.connected
+        if lost or failed:
             self.safe_stop(state.error or "robot link lost", now)
+            self.safe_by_robot = True
         elif self.state == "moving" and state.motion == "arrived" and state.pose == self.target:
             item = self.target
             self.target = None
@@ -155,6 +160,7 @@ class Prtm:
         """Stop the robot and hold in ``safe`` until ``clear``; a new validation is needed after."""
         self.outbox.append({"robot": "stop"})
         self.target = None
+        self.safe_by_robot = False
         if self.state != "safe":
             self._go("safe", now, reason)
             self._say(f"Safety stop: {reason}.")
@@ -228,6 +234,9 @@ class Prtm:
         self._say("Stopped.")
         if self.state != "safe":
             self._go("idle", now, cause)
+            self._announce_idle(now)
+        elif self.safe_by_robot and self.robot_connected:  # the worker acknowledges a robot fault
+            self._go("idle", now, f"{cause}: robot fault acknowledged")
             self._announce_idle(now)
 
     # -- helpers ----------------------------------------------------------------------------

@@ -21,8 +21,9 @@ block w - 1 frames after the motion did (eq. 1; the block is dated back by that 
   section 4.1), so the walk to the station is no gesture; no UWB fix yet means outside
   (``zone_m = inf`` switches the gate off).
 
-A frame with a site missing or not finite counts as motion (as offline), so a dropout never
-reads as a held pose.
+A frame with a site missing or not finite counts as motion (as offline), and so does a site
+repeating its reading exactly for ``FROZEN_FRAMES`` frames (a stuck sensor or hub): a dropout
+never reads as a held pose. A block without the frames to classify gives no gesture.
 """
 
 from __future__ import annotations
@@ -45,6 +46,8 @@ from pipeline.recording.reader import Recording
 from pipeline.segmentation.features import feature_names, site_features
 from pipeline.segmentation.motion import OnlineMotion
 
+#: A site whose readings repeat exactly this many frames in a row (200 ms at 25 Hz) is stuck.
+FROZEN_FRAMES = 5
 _NO_UWB = UwbBatch(np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, 3)))
 
 
@@ -129,6 +132,7 @@ class Counters:
     rest: int = 0
     low_confidence: int = 0
     outside_zone: int = 0
+    incomplete: int = 0  # blocks a dropout left without the frames to classify
     recognised: int = 0
     extra: dict = field(default_factory=dict)
 
@@ -156,6 +160,8 @@ class Recognizer:
         self.position: np.ndarray | None = None
         self.zone_since_ns: int | None = None  # the tag has been in the zone since then
         self.counters = Counters()
+        self._last_row: dict[str, np.ndarray] = {}
+        self._repeats: dict[str, int] = {}
 
     # -- input ------------------------------------------------------------------------------
 
@@ -178,11 +184,27 @@ class Recognizer:
         values = np.full((len(stamps), len(self.names)), np.nan)
         for site, b in imu.items():
             rows = np.searchsorted(stamps, b.stamp_ns)
+            frozen = self._frozen(b)
             for name, column in site_features(self.layout, b).items():
-                values[rows, self.names.index(name)] = column
+                values[rows, self.names.index(name)] = np.where(frozen, np.nan, column)
         out: list[Gesture] = []
         for stamp, frame in zip(stamps.tolist(), values):
             out += self._frame(int(stamp), frame)
+        return out
+
+    def _frozen(self, b: ImuBatch) -> np.ndarray:
+        """Frames of a site that repeat its previous frame exactly, the ``FROZEN_FRAMES``-th time or
+        later in a row: a stuck sensor or hub, not a still worker (real readings always carry noise)."""
+        data = np.column_stack([a for a in (b.quat, b.gyr, b.acc) if a is not None])
+        previous = self._last_row.get(b.site)
+        same = np.r_[previous is not None and np.array_equal(previous, data[0], equal_nan=True),
+                     (data[1:] == data[:-1]).all(axis=1)]
+        run = self._repeats.get(b.site, 0)
+        out = np.empty(len(data), bool)
+        for i, repeat in enumerate(same):
+            run = run + 1 if repeat else 0
+            out[i] = run >= FROZEN_FRAMES
+        self._repeats[b.site], self._last_row[b.site] = run, data[-1].copy()
         return out
 
     def _uwb(self, u: UwbBatch) -> None:
@@ -242,7 +264,12 @@ class Recognizer:
         if self._is_rest(rec, start_ns, stop_ns):
             self.counters.rest += 1
             return None
-        labels, conf = self.bundle.predict("sg", sg_vector(rec, start_ns, stop_ns, self.spec))
+        try:
+            x = sg_vector(rec, start_ns, stop_ns, self.spec)
+        except UserError:  # a site sent nothing usable in the block: no gesture, not a guess
+            self.counters.incomplete += 1
+            return None
+        labels, conf = self.bundle.predict("sg", x)
         return str(labels[0]), float(conf[0])
 
     def _held(self, block: _Block, stamp: int) -> list[Gesture]:
@@ -286,7 +313,13 @@ class Recognizer:
                 self._composed = None
             return []
         rec = self._recording(start_ns, stop_ns)
-        labels, conf = self.bundle.predict("dg", dg_vector(rec, start_ns, stop_ns, self.spec, self.eta))
+        try:
+            x = dg_vector(rec, start_ns, stop_ns, self.spec, self.eta)
+        except UserError:  # a site was missing for the whole block (a dropout): no gesture
+            self.counters.incomplete += 1
+            self._composed = None
+            return []
+        labels, conf = self.bundle.predict("dg", x)
         g = Gesture(str(labels[0]), "dg", float(conf[0]), start_ns, stop_ns, now_ns)
         if g.confidence >= self.config.min_confidence:
             self._composed = _Composed(g)
