@@ -14,8 +14,9 @@ vain) is abandoned with Stop and started again. The transcript goes to a tempora
   max, and the growth from the end of the warm-up to the end (and per hour, by a linear fit);
 - latency: the per-frame processing time (``Runtime.stats.frame_ms``) p50 / p99 per minute
   (windows of a third of the run when it is shorter than 2 min), and the drift of the p99 from
-  the first window after the warm-up to the last; also how far behind the sensor clock the loop
-  ran (lag: wall clock minus the newest frame's stamp, when the pass is done);
+  the second half of the run after the warm-up against the first half (judged when each half has
+  2,500 frames or more: a p99 of fewer is a handful of frames); also how far behind the
+  sensor clock the loop ran (lag: wall clock minus the newest frame's stamp, when the pass is done);
 - frames: every frame the source emitted (counted where the runtime reads it) is one the runtime
   processed (``stats.frames``); the gaps in the stamps are only the simulated link's packet losses.
 
@@ -43,6 +44,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scenarios" / "soak.yaml"
 BOUNDS = {"growth_mb": 20.0, "p99_drift_ms": 1.0, "lag_p99_ms": 40.0}
+MIN_HALF_FRAMES = 2500  # the drift is judged when each half after the warm-up has this many (100 s)
 
 
 # -- measuring ---------------------------------------------------------------------------------
@@ -198,7 +200,7 @@ def find_bundle(workspace: Path) -> Path | None:
 # -- the soak ----------------------------------------------------------------------------------
 
 def soak(bundle_path: Path, duration: float, sample_s: float, warmup_s: float, window_s: float, seed: int,
-         robot_spec: str, screen_on: bool, realtime: bool = True) -> dict:
+         robot_spec: str, screen_on: bool, realtime: bool = True, keep_log: Path | None = None) -> dict:
     from pipeline.runtime import load_bundle
     from pipeline.runtime.deploy import DeployConfig, Runtime
     from pipeline.runtime.robots.base import open_robot
@@ -227,7 +229,7 @@ def soak(bundle_path: Path, duration: float, sample_s: float, warmup_s: float, w
         samples: list[tuple[float, float]] = [(0.0, rss_mb())]  # (runtime s, RSS MB)
         windows: list[dict] = []
         lag: list[float] = []  # this window's
-        start_index, next_window = 0, window_s
+        start_index, next_window, warm_index = 0, window_s, None
         runtime.start()
         if poller:
             poller.start()
@@ -243,28 +245,34 @@ def soak(bundle_path: Path, duration: float, sample_s: float, warmup_s: float, w
                 if runtime.now >= next_sample:
                     samples.append((runtime.now, rss_mb()))
                     next_sample += sample_s
+                if warm_index is None and runtime.now >= warmup_s:
+                    warm_index = len(runtime.stats.frame_ms)
                 if runtime.now >= next_window or runtime.now >= duration:
                     frames = runtime.stats.frame_ms[start_index:]
                     windows.append({"end_s": runtime.now, "n": len(frames), "p50": pct(frames, 50),
                                     "p99": pct(frames, 99), "max": max(frames, default=float("nan")),
                                     "lag_p99": pct(lag, 99)})
                     start_index, lag, next_window = len(runtime.stats.frame_ms), [], next_window + window_s
+            samples.append((runtime.now, rss_mb()))  # the last, before close() frees the robot and the rest
         finally:
             runtime.close()
             if poller:
                 poller.halt.set()
                 poller.join(timeout=2)
         wall = time.monotonic() - wall0
-        samples.append((runtime.now, rss_mb()))
     entries = [json.loads(line) for line in log_path.read_text().splitlines()]
     transcript_mb = log_path.stat().st_size / 2**20
+    if keep_log is not None:
+        keep_log.parent.mkdir(parents=True, exist_ok=True)
+        keep_log.write_bytes(log_path.read_bytes())
     tmp.cleanup()
     stats = runtime.stats
     count = lambda kind, **match: sum(1 for e in entries if e["type"] == kind  # noqa: E731
                                       and all(e.get(k) == v for k, v in match.items()))
     return {
         "bundle": bundle_path, "realtime": realtime, "duration": runtime.now, "wall": wall, "samples": samples, "windows": windows,
-        "warmup_s": warmup_s, "window_s": window_s, "stats": stats, "emitted": source.emitted, "generated": source.inner._frames,
+        "warmup_s": warmup_s, "window_s": window_s, "warm_index": warm_index or 0,
+        "safe_causes": sorted({e["cause"] for e in entries if e["type"] == "transition" and e["target"] == "safe"}), "stats": stats, "emitted": source.emitted, "generated": source.inner._frames,
         "gaps": source.gaps, "cycles": looping.cycles, "stalls": looping.stalls,
         "moves": count("robot", command="move"), "stops": count("robot", command="stop"),
         "transitions": count("transition"), "safe": count("transition", target="safe"),
@@ -285,7 +293,8 @@ def report(r: dict) -> None:
           f"({'real time' if r['realtime'] else 'FAST, not real time'}, 25 Hz frames), {r['cycles']} soak cycles "
           f"done, {len(r['stalls'])} stalled")
     print(f"  PRTM: {stats.gestures} gestures recognised, {stats.sent} sent; {r['transitions']} transitions, "
-          f"{r['moves']} robot moves, {r['stops']} stops, {r['safe']} safe stops; transcript {r['transcript_mb']:.2f} MB")
+          f"{r['moves']} robot moves, {r['stops']} stops, {r['safe']} safe stops"
+          f"{' (' + '; '.join(r['safe_causes']) + ')' if r['safe_causes'] else ''}; transcript {r['transcript_mb']:.2f} MB")
     if r["polls"]:
         print(f"  screen: {r['polls'][0]} polls answered, {r['polls'][1]} failed")
     print(f"memory (RSS, {RSS_FROM}, every {t[1] - t[0] if len(t) > 1 else 0:.0f} s, {len(t)} samples): "
@@ -304,17 +313,18 @@ def report(r: dict) -> None:
               f"lag p99 {w['lag_p99']:.1f}")
     steady = [w for w in r["windows"] if w["end_s"] > r["warmup_s"]] or r["windows"]
     p99s = [w["p99"] for w in steady]
-    ends = [w["end_s"] for w in steady]
-    # drift: the change of the per-window p99 over the steady part of the run, from a least-squares
-    # line through the windows (one window that happened to hold more gesture ends moves it less than
-    # it would move last - first)
-    drift = (np.polyfit(ends, p99s, 1)[0] * (ends[-1] - ends[0])) if len(steady) >= 3 else p99s[-1] - p99s[0]
-    p50_drift = [w["p50"] for w in steady][-1] - steady[0]["p50"]
+    # drift: the p99 of the second half of the frames after the warm-up against the first half's. A
+    # minute's p99 is its ~15 slowest frames, the ones that end a gesture, so it swings with how many
+    # gestures that minute held; halves hold many cycles of the script each on a long run.
+    after_warm = stats.frame_ms[r["warm_index"]:]
+    half = len(after_warm) // 2
+    first, second = after_warm[:half], after_warm[half:]
+    drift, p50_drift = pct(second, 99) - pct(first, 99), pct(second, 50) - pct(first, 50)
     whole = stats.summary()["frame_ms"]
     print(f"  whole run: p50 {whole['p50']:.3f} ms, p99 {whole['p99']:.3f} ms, max {whole['max']:.2f} ms over "
           f"{whole['n']} passes; p99 after the warm-up {min(p99s):.3f}-{max(p99s):.3f} ms, "
-          f"p99 drift {drift:+.3f} ms ({'fitted' if len(steady) >= 3 else 'last - first window'}; "
-          f"last - first {p99s[-1] - p99s[0]:+.3f} ms), p50 last - first {p50_drift:+.3f} ms")
+          f"drift, second half against first half after it: p99 {pct(first, 99):.3f} -> {pct(second, 99):.3f} ms "
+          f"({drift:+.3f} ms), p50 {p50_drift:+.3f} ms")
     lag99 = max(w["lag_p99"] for w in r["windows"])
     lost = r["generated"] - r["emitted"]  # the simulated hub loses a packet now and then (ImuSpec.drop_p)
     ok_frames = stats.frames == r["emitted"] and r["gaps"] <= lost
@@ -326,7 +336,8 @@ def report(r: dict) -> None:
     out = []
     if growth >= BOUNDS["growth_mb"]:
         out.append(f"memory grew {growth:.1f} MB >= {BOUNDS['growth_mb']:g} MB")
-    if abs(drift) >= BOUNDS["p99_drift_ms"]:
+    judged = half >= MIN_HALF_FRAMES  # a p99 of fewer frames is a handful of them: noise, not drift
+    if judged and abs(drift) >= BOUNDS["p99_drift_ms"]:
         out.append(f"p99 drifted {drift:+.3f} ms (bound {BOUNDS['p99_drift_ms']:g} ms)")
     if lag99 >= BOUNDS["lag_p99_ms"]:
         out.append(f"the loop lagged {lag99:.1f} ms at p99 (bound {BOUNDS['lag_p99_ms']:g} ms)")
@@ -334,6 +345,9 @@ def report(r: dict) -> None:
         out.append("frames not all accounted for")
     bounds = (f"memory growth after warm-up < {BOUNDS['growth_mb']:g} MB, |p99 drift| < {BOUNDS['p99_drift_ms']:g} ms, "
               f"lag p99 < {BOUNDS['lag_p99_ms']:g} ms, every frame processed")
+    if not judged:
+        bounds += (f"; p99 drift not judged: halves of {half} frames, under {MIN_HALF_FRAMES} "
+                   f"(a p99 of {half} frames is its {max(1, half // 100)} slowest)")
     print(f"verdict: {'within bounds' if not out else 'OUT OF BOUNDS: ' + '; '.join(out)} ({bounds})")
 
 
@@ -348,6 +362,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0, help="the simulated worker's seed")
     parser.add_argument("--robot", default="sim", help="sim (pybullet iiwa) or dry")
     parser.add_argument("--no-screen", action="store_true", help="no web screen (and no poller)")
+    parser.add_argument("--log", type=Path, default=None, help="keep the transcript (JSON lines) here")
     parser.add_argument("--fast", action="store_true", help="as fast as the machine allows, to try a script out "
                         "(the latency and lag figures are then not those of real time)")
     parser.add_argument("--build", type=Path, default=None, help="build a small workspace with a bundle here if "
@@ -368,7 +383,7 @@ def main() -> None:
     warmup = args.warmup_s if args.warmup_s is not None else min(60.0, args.duration / 4)
     window = args.window_s if args.window_s is not None else (60.0 if args.duration >= 120 else args.duration / 3)
     result = soak(bundle, args.duration, args.sample_s, warmup, window, args.seed, args.robot, not args.no_screen,
-                  realtime=not args.fast)
+                  realtime=not args.fast, keep_log=args.log)
     report(result)
 
 

@@ -66,7 +66,7 @@ FAULTS = {
     "garbage": ({"mode": "garbage"}, "doPTPinJS: unexpected reply '%%#!'", "state safe"),
     "slow": ({"mode": "slow", "delay_s": 6 * KST_TIMEOUT_S}, f"doPTPinJS: no reply within {KST_TIMEOUT_S:g} s",
              "state safe"),
-    "drop": ({"mode": "drop"}, "link lost", "state idle"),  # the runtime reconnects at once: safe, then idle
+    "drop": ({"mode": "drop"}, "link lost", "state idle"),  # safe, then idle once the runtime has reconnected
 }
 
 
@@ -96,10 +96,12 @@ class _RecordingScreen:
 
 def _fault_script(mode: str, after: str) -> Script:
     """bring-tool up to the screwdriver's validation; then, once the fault has played out, the
-    worker shows the validation sign twice, as if to get the robot going again."""
+    worker shows the validation sign twice, as if to get the robot going again, then Stop (which
+    acknowledges a robot fault on a live link) and the validation sign once more."""
     base = load_script(SCENARIOS / "bring-tool.yaml")
     tail = parse_script({"steps": [{"when": after, "wait": 0.5, "timeout_s": 200.0},
-                                   VALIDATE, "rest", VALIDATE, "rest", {"wait": 2.0}]}, "after the fault").steps
+                                   VALIDATE, "rest", VALIDATE, "rest", STOP, "rest", VALIDATE, "rest",
+                                   {"wait": 2.0}]}, "after the fault").steps
     assert base.steps[-1].when == "robot arrived"
     return Script(f"fault-{mode}", base.subject, base.steps[:-1] + tail)
 
@@ -149,13 +151,14 @@ def test_a_robot_link_fault_mid_motion_is_a_safe_stop_and_nothing_moves_again_wi
 
     # the link: reconnected if it was lost, else the same connection
     reconnects = [e for e in entries if e["type"] == "robot" and e["command"] == "reconnect"]
+    left = {(e["source"], e["target"], e["cause"]) for _, e in transitions}
     if mode == "drop":
         assert connections >= 2 and reconnects and "error" not in reconnects[0]
-        assert ("safe", "idle", "robot link back") in {(e["source"], e["target"], e["cause"]) for _, e in transitions}
-        assert runtime.prtm.state == "idle"
-    else:
+        assert ("safe", "idle", "robot link back") in left
+    else:  # a robot fault on a live link holds until the worker's Stop acknowledges it
         assert connections == 1 and not reconnects
-        assert runtime.prtm.state == "safe"  # a robot fault on a live link holds until someone clears it
+        assert ("safe", "idle", f"gesture {STOP}: robot fault acknowledged") in left
+    assert runtime.prtm.state == "idle"
 
     # no motion command again without a new validation
     validations = [e for _, e in transitions if (e["source"], e["target"]) == ("validating", "moving")]
@@ -163,7 +166,7 @@ def test_a_robot_link_fault_mid_motion_is_a_safe_stop_and_nothing_moves_again_wi
     assert received.count("doPTPinJS") == len(validations) == len(moves) == 1
     assert entries.index(validations[0]) < fault_i and entries.index(moves[0]) < fault_i
     tried = [e for e in entries[fault_i:] if e["type"] == "gesture" and e["gesture"] == VALIDATE]
-    assert tried and not any(e["sent"] for e in tried)  # the worker did validate; the PRTM wanted none
+    assert len(tried) == 3 and not any(e["sent"] for e in tried)  # the worker did validate; the PRTM wanted none
 
 
 def test_the_screen_shows_the_safe_stop_of_a_dropped_link(deploy_workspace):
