@@ -28,11 +28,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
 
 from pipeline.layout import Layout
+from pipeline.recording.tables import numbers
 
 G = 9.80665
 #: Full-scale limits (SI): at or beyond the largest ranges, any sample is saturated; a
@@ -86,18 +88,9 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def check_table(df: Any, first: int, unit: str, layout: Layout) -> list[Finding]:
     """The findings for a table as ``tables.read_table`` returns it, in ``KINDS`` order."""
-    import pandas as pd
-
     n = len(df)
     out: list[Finding] = []
-
-    def column(name: str) -> tuple[np.ndarray, np.ndarray]:
-        raw = df[name]
-        values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
-        textual = raw.dtype == object or pd.api.types.is_string_dtype(raw.dtype)
-        blank = raw.astype(str).str.strip().str.lower().isin(["nan", ""]).to_numpy() if textual else np.ones(n, bool)
-        return values, np.isnan(values) & ~blank
-
+    column = partial(numbers, df)
     time, time_text = column("time") if "time" in df.columns else (np.full(n, np.nan), np.zeros(n, bool))
 
     def finding(kind: str, where: str, a: int, b: int | None = None, detail: str = "") -> Finding:

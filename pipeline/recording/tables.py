@@ -56,12 +56,19 @@ def read_table(path: str | Path) -> tuple[Any, int, str]:
     raise UserError(f"{path}: tables are .csv or .parquet")
 
 
-def _numeric(df: Any, column: str, path: Path, first: int, unit: str) -> np.ndarray:
+def numbers(df: Any, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """A column as floats (NaN where a cell is empty or not a number) and where it held text
+    that is not a number (empty and "nan" cells are NaN, not text)."""
     pd = _pandas()
     raw = df[column]
     values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
     textual = raw.dtype == object or pd.api.types.is_string_dtype(raw.dtype)  # pandas 3 reads dtype=str as "str"
-    text = np.isnan(values) & ~raw.astype(str).str.strip().str.lower().isin(["nan", ""]).to_numpy() if textual else np.zeros(len(values), bool)
+    blank = raw.astype(str).str.strip().str.lower().isin(["nan", ""]).to_numpy() if textual else np.ones(len(values), bool)
+    return values, np.isnan(values) & ~blank
+
+
+def _numeric(df: Any, column: str, path: Path, first: int, unit: str) -> np.ndarray:
+    values, text = numbers(df, column)
     if text.any():
         raise UserError(f"{path}: column '{column}' has text that is not a number at {unit} {_rows(text, first)}")
     if not np.isfinite(values).all():
