@@ -11,7 +11,6 @@ are counted and answered with an error, never acted on.
 
 from __future__ import annotations
 
-import ipaddress
 import json
 import math
 import queue
@@ -21,18 +20,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from pipeline.errors import UserError
+from pipeline.runtime.access import check_bind, token_ok
 
 MAX_LINE = 4096
-
-
-def check_bind(host: str, token: str | None, what: str) -> None:
-    """Loopback binds are free; any other address needs a token (one clear line otherwise)."""
-    try:
-        loopback = ipaddress.ip_address(socket.gethostbyname(host)).is_loopback
-    except (OSError, ValueError):
-        loopback = False
-    if not loopback and not token:
-        raise UserError(f"{what} on {host} is reachable from the network: give a shared token to bind there")
 
 
 @dataclass(frozen=True)
@@ -117,7 +107,7 @@ class PrtmServer:
                     continue
                 if not authorised:
                     try:
-                        authorised = json.loads(line).get("token") == self.token
+                        authorised = token_ok(json.loads(line).get("token"), self.token)
                     except (ValueError, AttributeError, RecursionError):
                         authorised = False
                     if not authorised:

@@ -9,8 +9,6 @@ robot's state to the network and so needs a token on every request.
 
 from __future__ import annotations
 
-import hmac
-import ipaddress
 import json
 import socket
 import sys
@@ -20,6 +18,7 @@ from typing import Self
 from urllib.parse import parse_qs, urlsplit
 
 from pipeline.errors import UserError
+from pipeline.runtime.access import check_bind, token_ok
 
 _PAGE = b"""<!doctype html>
 <html lang="en">
@@ -136,15 +135,6 @@ poll();
 """
 
 
-def _is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
-
-
 class _Server(ThreadingHTTPServer):
     daemon_threads = True
 
@@ -203,8 +193,7 @@ class Screen:
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, token: str | None = None):
-        if not token and not _is_loopback(host):
-            raise UserError(f"the screen on {host} would be reachable from the network: give it a token, or bind to 127.0.0.1")
+        check_bind(host, token, "the screen")
         self.host, self.port, self.token = host, port, token or None
         self._lock = threading.Lock()
         self._state: dict = {}
@@ -274,4 +263,4 @@ class Screen:
         if self.token is None:
             return True
         given = [v for v in (header, *query) if v is not None]
-        return any(hmac.compare_digest(v.encode(), self.token.encode()) for v in given)
+        return any(token_ok(v, self.token) for v in given)
