@@ -304,9 +304,9 @@ def report(r: dict) -> None:
     marks = np.arange(0.0, t[-1] + 1e-9, max(r["window_s"], t[1] - t[0] if len(t) > 1 else 1.0))
     series = [f"{m:.0f} s {rss[min(np.searchsorted(t, m), len(t) - 1)]:.1f}" for m in marks] + [f"end {rss[-1]:.1f}"]
     print("  RSS MB over the run: " + ", ".join(series))
-    kept = len(stats.frame_ms) + len(stats.passes_ms) + len(stats.reaction_ms) + len(stats.command_ms)
+    kept = len(stats.frame_ms) + len(stats.reaction_ms) + len(stats.command_ms)
     print(f"  of which Runtime.stats keeps {kept} floats in lists (~{kept * 32 / 2**20:.2f} MB; "
-          f"+{2 * 25 * 3600 * 32 / 2**20:.1f} MB per hour at 25 Hz, by design)")
+          f"+{25 * 3600 * 32 / 2**20:.1f} MB per hour at 25 Hz, by design)")
     print("per-frame processing, ms (window end: frames, p50 / p99 / max; loop lag behind the sensor clock p99):")
     for w in r["windows"]:
         print(f"  {w['end_s']:6.0f} s: {w['n']:5d} frames, {w['p50']:.3f} / {w['p99']:.3f} / {w['max']:.2f}; "

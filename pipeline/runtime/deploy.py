@@ -47,7 +47,6 @@ class Stats:
     """What the run measured: per-pass processing time and gesture-to-command latency (ms)."""
 
     frames: int = 0
-    passes_ms: list[float] = field(default_factory=list)
     frame_ms: list[float] = field(default_factory=list)
     command_ms: list[float] = field(default_factory=list)
     reaction_ms: list[float] = field(default_factory=list)  # frame in -> the PRTM's reaction to a gesture done
@@ -149,7 +148,7 @@ class Runtime:
     def step(self, batch: Batch) -> None:
         wall = time.perf_counter()
         self._wall_batch = wall
-        stamps = sorted({int(s) for b in batch.imu for s in b.stamp_ns})
+        stamps = np.unique(np.concatenate([b.stamp_ns for b in batch.imu])).tolist() if batch.imu else []
         if stamps:
             self.t0_ns = stamps[0] if self.t0_ns is None else self.t0_ns
             self.now = (stamps[-1] - self.t0_ns) / 1e9
@@ -183,9 +182,7 @@ class Runtime:
             self._show()
         if stamps:
             self.stats.frames += len(stamps)
-            spent = (time.perf_counter() - wall) * 1e3
-            self.stats.passes_ms.append(spent)
-            self.stats.frame_ms.append(spent / len(stamps))
+            self.stats.frame_ms.append((time.perf_counter() - wall) * 1e3 / len(stamps))
 
     def _reconnect(self) -> None:
         """Try to get the robot link back ``reconnect_s`` after it was lost, then every ``reconnect_s``
@@ -206,19 +203,19 @@ class Runtime:
         self._clear("robot link back")
 
     def _safety(self, batch: Batch, stamps: list[int], wall: float) -> None:
-        trips = [self.watchdog.frames(stamps, wall) if stamps else self.watchdog.check(wall)]
-        reasons = ["sensor frames stopped"]
+        """The frame watchdog and the separation monitor: a trip is a safe stop, a clear may end it."""
+        self._trip(self.watchdog.frames(stamps, wall) if stamps else self.watchdog.check(wall), "sensor frames stopped")
         if batch.uwb is not None and len(batch.uwb):
             x, y = batch.uwb.pos[-1][:2]
-            trips.append(self.separation.update(float(np.hypot(x, y))))
-            reasons.append("worker too close to the robot")
-        for trip, reason in zip(trips, reasons):
-            if trip == "trip":
-                self._reasons.add(reason)
-                self.prtm.safe_stop(reason, self.now)
-            elif trip == "clear":
-                self._reasons.discard(reason)
-                self._clear(f"{reason}: cleared")
+            self._trip(self.separation.update(float(np.hypot(x, y))), "worker too close to the robot")
+
+    def _trip(self, change: str | None, reason: str) -> None:
+        if change == "trip":
+            self._reasons.add(reason)
+            self.prtm.safe_stop(reason, self.now)
+        elif change == "clear":
+            self._reasons.discard(reason)
+            self._clear(f"{reason}: cleared")
 
     def _clear(self, cause: str) -> None:
         """Leave the safe state when no safety condition holds and the robot is connected."""

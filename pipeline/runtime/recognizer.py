@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -134,7 +134,6 @@ class Counters:
     outside_zone: int = 0
     incomplete: int = 0  # blocks a dropout left without the frames to classify
     recognised: int = 0
-    extra: dict = field(default_factory=dict)
 
 
 class Recognizer:
@@ -145,19 +144,18 @@ class Recognizer:
         self.bundle, self.layout, self.config = bundle, layout, config
         self.spec = FeatureSpec.from_dict(bundle.manifest["feature_spec"], "bundle")
         self.eta = int(bundle.manifest["feature_spec"]["eta"])
+        self._rest_spec = FeatureSpec.from_dict({**self.spec.to_dict(), "dg": "arm_vectors"}, "bundle")  # arm directions
         self.names = feature_names(layout)
         missing = [n for n in self.names if n not in thresholds]
         if missing:
             raise UserError(f"the calibration has no threshold for {', '.join(missing)}")
         self.motion = OnlineMotion(np.array([thresholds[n] for n in self.names]), w, k_s)
         self.w = w
-        self.sites = [s.name for s in layout.sites]
         capacity = int(2 * config.buffer_s * layout.rate_hz) + 1
-        self._buffers = {s: _SiteBuffer(s, capacity) for s in self.sites}
+        self._buffers = {s.name: _SiteBuffer(s.name, capacity) for s in layout.sites}
         self._stamps: deque[int] = deque(maxlen=w)
         self._block: _Block | None = None
         self._composed: _Composed | None = None
-        self.position: np.ndarray | None = None
         self.zone_since_ns: int | None = None  # the tag has been in the zone since then
         self.counters = Counters()
         self._last_row: dict[str, np.ndarray] = {}
@@ -214,7 +212,6 @@ class Recognizer:
                 self.zone_since_ns = None
             elif self.zone_since_ns is None:
                 self.zone_since_ns = int(stamp)
-        self.position = np.asarray(u.pos[-1], dtype=float)
 
     # -- blocks -----------------------------------------------------------------------------
 
@@ -250,10 +247,9 @@ class Recognizer:
 
     def _is_rest(self, rec: Recording, start_ns: int, stop_ns: int) -> bool:
         """Both arms hanging: every segment direction (torso frame) within ``rest_deg`` of down."""
-        spec = FeatureSpec.from_dict({**self.spec.to_dict(), "dg": "arm_vectors"}, "bundle")
         try:
-            x = arm_vectors(rec, start_ns, stop_ns, spec)
-        except Exception:  # noqa: BLE001 - a layout without orientation cannot tell rest: assume not
+            x = arm_vectors(rec, start_ns, stop_ns, self._rest_spec)
+        except UserError:  # a layout without orientation cannot tell rest: assume not
             return False
         directions = x.mean(axis=0).reshape(-1, 3)
         directions /= np.linalg.norm(directions, axis=1, keepdims=True)
