@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.bundle.load import newest
 from pipeline.runtime import load_bundle
 from pipeline.runtime.deploy import DeployConfig, Runtime
 from pipeline.runtime.robots.base import open_robot
@@ -41,7 +42,7 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=5, help="seeds per scenario")
     parser.add_argument("--realtime", action="store_true", help="pace the simulated worker at 25 Hz")
     args = parser.parse_args()
-    bundle_path = sorted((args.workspace / "artifacts" / "bundles").glob("hri-*.onnx"), key=lambda p: p.stat().st_mtime)[-1]
+    bundle_path = newest(args.workspace / "artifacts" / "bundles")
     bundle = load_bundle(bundle_path)
     seg = bundle.manifest["segmentation"]
     tasks, mapping = load_tasks(), load_mapping()

@@ -193,8 +193,10 @@ def build_workspace(root: Path) -> None:
 
 
 def find_bundle(workspace: Path) -> Path | None:
-    found = sorted((workspace / "artifacts" / "bundles").glob("hri-*.onnx"), key=lambda p: p.stat().st_mtime)
-    return found[-1] if found else None
+    from pipeline.bundle.manifest import bundle_files
+
+    found = bundle_files(workspace / "artifacts" / "bundles")
+    return found[-1][1] if found else None
 
 
 # -- the soak ----------------------------------------------------------------------------------

@@ -20,7 +20,7 @@ def export_cmd(
     version: str | None = typer.Option(None, "--version", help="Semantic version X.Y.Z (default: the newest bundle's, "
                                        "bumped: patch if labels, inputs, layout and features are unchanged, else minor)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds to ship "
-                                            "(default: the calibration the datasets were segmented with, else experts.json)."),
+                                            "(default: the calibration the datasets were segmented with, else params.yaml's dataset.calibration)."),
 ) -> None:
     """Write artifacts/bundles/hri-<version>.onnx: both heads in one ONNX graph, with its manifest.
 
@@ -32,12 +32,11 @@ def export_cmd(
 
     Example: hri export --model mlp --version 1.0.0
     """
-    from cli.segmentation import calibration_path, load_calibration
-    from cli.train import _datasets
+    from cli.segmentation import load_calibration
+    from cli.train import _datasets, dataset_calibration_path
     from pipeline.bundle import export
     from pipeline.fileio import sha256_file
     from pipeline.models import store
-    from pipeline.training import labels, select
 
     ws = workspace()
     model = params().pick(model, "export.model")
@@ -52,30 +51,12 @@ def export_cmd(
         now = sha256_file(ws.artifacts / "datasets" / f"{kind}.parquet")
         if record.get("datasets", {}).get(kind) != now:
             raise UserError(f"artifacts/datasets/{kind}.parquet changed since the models were trained; run hri train again")
-    held_out, notes = {}, []
-    for kind, ds in (("sg", sg), ("dg", dg)):
-        rows = ~select(ds, record["subjects"])
-        if not rows.any():
-            rows = ~rows
-            notes.append(f"{kind}: no subject besides the training subjects; parity checked on the training samples")
-        held_out[kind] = (ds.x[rows], labels(ds)[rows])
-    if calibration is None:
-        used = sorted(set(sg.columns.get("calibration", [])))
-        for name in used[:1] + ["experts"]:
-            if calibration_path(ws, name).is_file():
-                calibration = calibration_path(ws, name)
-                break
+    held_out, notes = export.held_out({"sg": sg, "dg": dg}, record["subjects"])
+    calibration = calibration or dataset_calibration_path(ws, sg)
     cal = load_calibration(calibration) if calibration else None
     metrics_path = ws.artifacts / "reports" / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None
-    info = {
-        "layout": sg.meta["layout"], "feature_spec": {**sg.meta["spec"], "eta": dg.meta["eta"]},
-        "segmentation": export.segmentation_info(cal, sha256_file(calibration) if calibration else None),
-        "training": {"subjects": record["subjects"], "params": record["params"], "datasets": record["datasets"],
-                     "dataset_mode": sg.meta["mode"], "notes": notes},
-        "evaluation": export.evaluation_info(metrics, model),
-        "producer": export.producer_versions(),
-    }
+    info = export.manifest_info(sg, dg, record, cal, sha256_file(calibration) if calibration else None, metrics, model, notes)
     path, manifest = export.write(ws.artifacts / "bundles", {k: heads[(k, model)] for k in ("sg", "dg")}, held_out, info, version)
     for kind, p in manifest["parity"].items():
         console.print(f"{kind.upper()} {model}: ONNX Runtime = {'torch' if model == 'mlp' else 'scikit-learn'} on "

@@ -32,15 +32,8 @@ def _line(entry: dict[str, Any]) -> str | None:
     return f"{entry['t']:7.2f} s  [{colour}]{name:<8}[/] {what}"
 
 
-def _newest_bundle(folder: Path) -> Path:
-    found = sorted(folder.glob("hri-*.onnx"), key=lambda p: p.stat().st_mtime)
-    if not found:
-        raise UserError(f"no bundle in {folder} (run hri export, or name one: hri deploy BUNDLE)")
-    return found[-1]
-
-
 def deploy_cmd(
-    bundle: Path | None = typer.Argument(None, help="The bundle to run (default: the newest in artifacts/bundles)."),
+    bundle: Path | None = typer.Argument(None, help="The bundle to run (default: the highest version in artifacts/bundles)."),
     source: str = typer.Option("sim", "--source", help="sim, replay:PATH or techmcs:PORT (the cell's IMU hub; needs --driver)."),
     driver: str | None = typer.Option(None, "--driver", help="Tech-MCS SDK adapter, package.module:Class."),
     uwb: str | None = typer.Option(None, "--uwb", help="The cell's KIO UWB tag, tcp://HOST:PORT or serial:///dev/ttyUSB0?baud=115200."),
@@ -72,6 +65,7 @@ def deploy_cmd(
     Example: hri deploy artifacts/bundles/hri-1.0.0.onnx --source techmcs:COM3 --driver lab.sdk:Hub --uwb tcp://10.0.0.5:7000 --robot kst://172.31.1.147
     """
     from pipeline.fileio import write_atomic
+    from pipeline.bundle.load import newest as newest_bundle
     from pipeline.runtime import load_bundle
     from pipeline.runtime.deploy import DeployConfig, Runtime
     from pipeline.runtime.recognizer import RecognizerConfig
@@ -83,7 +77,7 @@ def deploy_cmd(
     from pipeline.workspace import check_subject
 
     ws = workspace()
-    path = bundle or _newest_bundle(ws.artifacts / "bundles")
+    path = bundle or newest_bundle(ws.artifacts / "bundles")
     b = load_bundle(path)
     b.verify()
     worker = load_script(script) if script else None

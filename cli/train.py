@@ -25,12 +25,26 @@ def train_params(optimizer: str | None, seed: int | None):
                        validation=p.get("train.validation"), max_iter=p.get("train.max_iter"), seed=p.pick(seed, "train.seed"))
 
 
+def _calibration_names(ds) -> dict[str, str]:
+    """Whose calibration segmented each subject's rows (the dataset's ``calibration`` column)."""
+    return dict(zip(ds.columns.get("subject", []), ds.columns.get("calibration", [])))
+
+
 def _dataset_calibrations(ws: Workspace, ds) -> dict:
-    """Each subject's calibration the dataset was segmented with (its ``calibration`` column)."""
+    """Each subject's calibration the dataset was segmented with."""
     from cli.segmentation import calibration_path, load_calibration
 
-    names = dict(zip(ds.columns.get("subject", []), ds.columns.get("calibration", [])))
-    return {s: load_calibration(calibration_path(ws, name)) for s, name in names.items()}
+    return {s: load_calibration(calibration_path(ws, name)) for s, name in _calibration_names(ds).items()}
+
+
+def dataset_calibration_path(ws: Workspace, ds):
+    """The calibration the dataset was segmented with (the first name, if several), else
+    params.yaml's dataset.calibration; None if that file does not exist."""
+    from cli.segmentation import calibration_path
+
+    names = sorted(set(_calibration_names(ds).values())) or [params().get("dataset.calibration")]
+    path = calibration_path(ws, names[0])
+    return path if path.is_file() else None
 
 
 def _datasets(ws: Workspace):

@@ -130,6 +130,12 @@ def _references(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.sort(np.concatenate([np.flatnonzero(y == c)[:REFERENCES_PER_CLASS] for c in np.unique(y)]))
 
 
+def _head_info(kind: str, head: Head) -> dict[str, Any]:
+    """A head as the manifest describes it (its labels and inputs are the bundle's interface)."""
+    return {"method": head.method, "labels": [str(c) for c in head.classes], "n_features": int(len(head.scaler.min_)),
+            "input": f"{kind}_features", "output": f"{kind}_probabilities"}
+
+
 def build(heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np.ndarray]],
           info: dict[str, Any], version: str) -> tuple[bytes, dict[str, Any]]:
     """The bundle's bytes and manifest.
@@ -144,7 +150,8 @@ def build(heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np
         raise UserError(f"a bundle needs an SG and a DG head, got {', '.join(heads) or 'none'}")
     model = combine({kind: head_graph(heads[kind]) for kind in mf.KINDS})
     sessions = head_sessions(model, "the new bundle")  # exactly what the runtime will run
-    parity, reference, head_info = {}, {}, {}
+    parity, reference = {}, {}
+    head_info = {kind: _head_info(kind, heads[kind]) for kind in mf.KINDS}
     for kind in mf.KINDS:
         head, (x, y) = heads[kind], held_out[kind]
         x32 = np.asarray(x, dtype=np.float32)
@@ -158,8 +165,6 @@ def build(heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np
         parity[kind] = {"samples": int(len(x)), "max_abs_diff": diff, "argmax_equal": True}
         idx = _references(x32, np.asarray(y))
         reference[kind] = {"inputs": x32[idx].tolist(), "probabilities": got[idx].tolist()}
-        head_info[kind] = {"method": head.method, "labels": [str(c) for c in head.classes], "n_features": int(x32.shape[1]),
-                           "input": f"{kind}_features", "output": f"{kind}_probabilities"}
     manifest = {"format": mf.FORMAT, "format_version": mf.FORMAT_VERSION, "version": version, "heads": head_info,
                 **info, "parity": parity, "reference": reference, mf.HASH_FIELD: ""}
     model.model_version = mf.model_version(version)
@@ -203,6 +208,35 @@ def segmentation_info(calibration: Any | None, sha256: str | None) -> dict[str, 
             "calibration": calibration.subject, "calibration_error": calibration.error, "calibration_sha256": sha256}
 
 
+def held_out(datasets: Mapping[str, Any], training_subjects: list[str]) -> tuple[dict, list[str]]:
+    """Per kind the samples (x, labels) of the subjects not trained on, for the parity check;
+    the training samples when there are no others (said in the returned notes)."""
+    from pipeline.training import labels, select
+
+    out, notes = {}, []
+    for kind, ds in datasets.items():
+        rows = ~select(ds, training_subjects)
+        if not rows.any():
+            rows = ~rows
+            notes.append(f"{kind}: no subject besides the training subjects; parity checked on the training samples")
+        out[kind] = (ds.x[rows], labels(ds)[rows])
+    return out, notes
+
+
+def manifest_info(sg: Any, dg: Any, record: Mapping[str, Any], calibration: Any | None, calibration_sha256: str | None,
+                  metrics: Mapping[str, float] | None, method: str, notes: list[str]) -> dict[str, Any]:
+    """The manifest's descriptive fields: what the datasets (``sg``, ``dg``), the training record,
+    the segmentation calibration and ``hri eval``'s metrics say about the heads."""
+    return {
+        "layout": sg.meta["layout"], "feature_spec": {**sg.meta["spec"], "eta": dg.meta["eta"]},
+        "segmentation": segmentation_info(calibration, calibration_sha256),
+        "training": {"subjects": record["subjects"], "params": record["params"], "datasets": record["datasets"],
+                     "dataset_mode": sg.meta["mode"], "notes": notes},
+        "evaluation": evaluation_info(metrics, method),
+        "producer": producer_versions(),
+    }
+
+
 def evaluation_info(metrics: Mapping[str, float] | None, method: str) -> dict[str, float]:
     """The evaluation figures of this method from ``metrics.json`` (``hri eval``), if any."""
     if not metrics:
@@ -224,8 +258,8 @@ def write(folder: Any, heads: Mapping[str, Head], held_out: Mapping[str, tuple[n
 
     folder = Path(folder)
     if version is None:
-        draft = {"heads": {k: {"labels": [str(c) for c in h.classes], "n_features": int(len(h.scaler.min_))}
-                           for k, h in heads.items()}, "layout": info["layout"], "feature_spec": info["feature_spec"]}
+        draft = {"heads": {k: _head_info(k, h) for k, h in heads.items()}, "layout": info["layout"],
+                 "feature_spec": info["feature_spec"]}
         version = mf.next_version(folder, draft, read_manifest)
     mf.parse_version(version)
     data, manifest = build(heads, held_out, info, version)

@@ -117,6 +117,14 @@ def load(path: str | Path) -> Bundle:
     return Bundle(model, manifest, str(path))
 
 
+def newest(folder: str | Path) -> Path:
+    """The bundle of the highest version in ``folder``; a UserError if there is none."""
+    found = mf.bundle_files(Path(folder))
+    if not found:
+        raise UserError(f"no bundle in {folder} (run hri export, or name one)")
+    return found[-1][1]
+
+
 def read_manifest(path: str | Path) -> dict[str, Any]:
     """The manifest of a bundle file, without opening sessions or checking the hash."""
     path = Path(path)

@@ -49,19 +49,25 @@ def interface(manifest: dict[str, Any]) -> dict[str, Any]:
             "layout": manifest["layout"], "feature_spec": manifest["feature_spec"]}
 
 
-def next_version(folder: Path, manifest: dict[str, Any], read: Any) -> str:
-    """The version after the newest bundle in ``folder``: a minor bump when the interface
-    changed (labels, inputs, layout or feature spec), a patch bump otherwise; 1.0.0 first.
-    ``read(path)`` gives a bundle file's manifest."""
+def bundle_files(folder: Path) -> list[tuple[tuple[int, int, int], Path]]:
+    """The ``hri-<version>.onnx`` files in ``folder`` with their versions, oldest version first."""
     found = []
-    for path in folder.glob("hri-*.onnx"):
+    for path in Path(folder).glob("hri-*.onnx"):
         try:
             found.append((parse_version(path.stem[4:]), path))
         except UserError:
             continue
+    return sorted(found)
+
+
+def next_version(folder: Path, manifest: dict[str, Any], read: Any) -> str:
+    """The version after the newest bundle in ``folder``: a minor bump when the interface
+    changed (labels, inputs, layout or feature spec), a patch bump otherwise; 1.0.0 first.
+    ``read(path)`` gives a bundle file's manifest."""
+    found = bundle_files(folder)
     if not found:
         return "1.0.0"
-    (major, minor, patch), newest = max(found)
+    (major, minor, patch), newest = found[-1]
     try:
         same = interface(read(newest)) == interface(manifest)
     except (UserError, KeyError, TypeError):
