@@ -251,3 +251,22 @@ def deploy_workspace(gesture_workspace, tmp_path_factory) -> Path:
         code, _, err = run_hri(*args, cwd=root, timeout=300)
         assert code == 0, f"hri {' '.join(args)}: {err}"
     return root
+
+
+#: Inputs to the PRTM other than commands, for the property tests: a timer tick, the robot
+#: arriving at its target, the robot link failing, the safety condition clearing.
+PRTM_EVENTS = ("tick", "arrive", "fault", "clear")
+
+
+def prtm_event(prtm, kind: str, now: float) -> None:
+    """Feed one of ``PRTM_EVENTS`` to ``prtm`` at ``now``."""
+    from pipeline.runtime.robots.base import RobotState
+
+    if kind == "tick":
+        prtm.tick(now)
+    elif kind == "arrive":
+        prtm.robot(RobotState(True, "arrived", prtm.target), now)
+    elif kind == "fault":
+        prtm.robot(RobotState(False, "failed", error="link lost"), now)
+    else:
+        prtm.clear(now)

@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import run_hri
+from conftest import PRTM_EVENTS, prtm_event, run_hri
 from chromium import dump_dom, needs_chromium
 from fake_kst import FakeKstServer
 from hypothesis import given, settings
@@ -151,7 +151,7 @@ def test_a_robot_fault_is_a_safe_stop_until_cleared_and_then_needs_a_new_validat
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.lists(st.tuples(st.sampled_from(COMMANDS + ("tick", "arrive", "fault", "clear")), st.floats(0.0, 9.0)), max_size=60),
+@given(st.lists(st.tuples(st.sampled_from(COMMANDS + PRTM_EVENTS), st.floats(0.0, 9.0)), max_size=60),
        st.booleans())
 def test_prtm_never_moves_without_validation_and_stop_always_stops(events, sequence):
     p = _prtm(sequence)
@@ -159,14 +159,8 @@ def test_prtm_never_moves_without_validation_and_stop_always_stops(events, seque
     for name, dt in events:
         now += dt
         before = p.state
-        if name == "tick":
-            p.tick(now)
-        elif name == "arrive":
-            p.robot(RobotState(True, "arrived", p.target), now)
-        elif name == "fault":
-            p.robot(RobotState(False, "failed", error="lost"), now)
-        elif name == "clear":
-            p.clear(now)
+        if name in PRTM_EVENTS:
+            prtm_event(p, name, now)
         else:
             p.command(name, now)
         moves = _moves(p) if name != "stop" else []

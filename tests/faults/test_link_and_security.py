@@ -24,7 +24,7 @@ import pytest
 
 pytestmark = pytest.mark.faults
 
-from conftest import ROOT, run_hri  # noqa: E402
+from conftest import PRTM_EVENTS, ROOT, prtm_event, run_hri  # noqa: E402
 from fake_kst import FakeKstServer  # noqa: E402
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
@@ -34,7 +34,6 @@ from pipeline.runtime import load_bundle  # noqa: E402
 from pipeline.runtime.deploy import DeployConfig, Runtime  # noqa: E402
 from pipeline.runtime.link import MAX_LINE, GestureClient, PrtmServer  # noqa: E402
 from pipeline.runtime.prtm import STATES, Prtm  # noqa: E402
-from pipeline.runtime.robots.base import RobotState  # noqa: E402
 from pipeline.runtime.robots.kst import KstRobot  # noqa: E402
 from pipeline.runtime.screen import Screen  # noqa: E402
 from pipeline.runtime.script import Script, ScriptRunner, load_script, parse_script  # noqa: E402
@@ -269,16 +268,9 @@ def test_the_prtm_behind_its_socket_only_acts_on_valid_messages_and_keeps_its_ru
                 raw = socket.create_connection(server.address, timeout=5)
                 reader, last_seq = raw.makefile("rb"), 0
                 continue
-            if kind in ("tick", "arrive", "fault", "clear"):
+            if kind in PRTM_EVENTS:
                 now += event[1] if kind == "tick" else 0.04
-                if kind == "tick":
-                    prtm.tick(now)
-                elif kind == "arrive":
-                    prtm.robot(RobotState(True, "arrived", prtm.target), now)
-                elif kind == "fault":
-                    prtm.robot(RobotState(False, "failed", error="link lost"), now)
-                else:
-                    prtm.clear(now)
+                prtm_event(prtm, kind, now)
                 assert not [e for e in prtm.outbox if e.get("robot") == "move"], (kind, prtm.state)
                 assert prtm.state in STATES
                 prtm.outbox.clear()
