@@ -32,6 +32,11 @@ def _line(entry: dict[str, Any]) -> str | None:
     return f"{entry['t']:7.2f} s  [{colour}]{name:<8}[/] {what}"
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    """SIGTERM ends a deploy as Ctrl-C does: the robot is stopped on the way out."""
+    raise KeyboardInterrupt
+
+
 def deploy_cmd(
     bundle: Path | None = typer.Argument(None, help="The bundle to run (default: the highest version in artifacts/bundles)."),
     source: str = typer.Option("sim", "--source", help="sim, replay:PATH or techmcs:PORT (the cell's IMU hub; needs --driver)."),
@@ -99,17 +104,11 @@ def deploy_cmd(
     if source == "cell":
         raise UserError("--source cell: name the IMU hub's port, --source techmcs:PORT --driver package.module:Class, "
                         "and the UWB tag with --uwb")
-    src = open_source(source, who, seed=seed, realtime=live, driver=driver)
-    if uwb:
-        if source.startswith(("sim", "replay")):
-            raise UserError(f"--uwb adds a live tag to a live IMU source; {source.split(':')[0]} brings its own positions")
-        from pipeline.sources.kio import KioReader, WithUwb
-
-        src = WithUwb(src, KioReader(uwb))
+    src = open_source(source, who, seed=seed, realtime=live, driver=driver, uwb=uwb)
     bot = open_robot(robot, task_tree.rel_vel)
-    speaker = Speaker(enabled=speech == "espeak" or (speech == "auto" and live))
     if speech not in ("espeak", "none", "auto"):
         raise UserError(f"--speech must be espeak, none or auto, got {speech!r}")
+    speaker = Speaker(enabled=speech == "espeak" or (speech == "auto" and live))
     view = None
     if screen == "web":
         from pipeline.runtime.screen import Screen
@@ -137,7 +136,7 @@ def deploy_cmd(
         if text:
             console.print(text, highlight=False)
 
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    signal.signal(signal.SIGTERM, _interrupt)
     with open(log_path, "w") as transcript:
         runtime = Runtime(b, src, bot, task_tree, mapping, thresholds, w, k_s, speak=speaker.say, screen=view,
                           transcript=transcript, writer=writer, script=ScriptRunner(worker, src.cue) if worker else None,

@@ -50,13 +50,7 @@ def record(
         first = completed_steps(read_recording(resumed_from, strict=False))
         if first >= len(proto.steps):
             raise UserError(f"--resume: {resumed_from} already completed protocol {proto.name!r}")
-    if uwb and source.startswith(("sim", "replay")):
-        raise UserError(f"--uwb merges a live tag into a live IMU source; {source.split(':')[0]} brings its own positions")
-    src = open_source(source, subject, seed=seed, realtime=realtime, driver=driver)
-    if uwb:
-        from pipeline.sources.kio import KioReader, WithUwb
-
-        src = WithUwb(src, KioReader(uwb))
+    src = open_source(source, subject, seed=seed, realtime=realtime, driver=driver, uwb=uwb)
     target = out or ws.new_recording(subject)
     live = realtime or not source.startswith(("sim", "replay"))
     speaker = Speaker(enabled=speech and live)
