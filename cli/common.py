@@ -9,7 +9,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from pipeline.params import Params
-from pipeline.workspace import Workspace
+from pipeline.workspace import Workspace, check_subject
 
 console = Console()
 err_console = Console(stderr=True)
@@ -29,6 +29,13 @@ def workspace() -> Workspace:
 def params() -> Params:
     """The workspace's params.yaml over the defaults (pipeline/params.py)."""
     return Params.load(workspace().root)
+
+
+def subject_list(option: str | None, key: str | None = None) -> list[str]:
+    """Checked subject ids from a comma-separated option, else params.yaml's list ``key``."""
+    if option is None and key is not None:
+        return params().get(key)
+    return [check_subject(s) for s in (option or "").split(",") if s]
 
 
 def progress(transient: bool = False) -> Progress:

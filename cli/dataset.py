@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.common import console, params, progress, workspace
+from cli.common import console, params, progress, subject_list, workspace
 from pipeline.errors import UserError
 from pipeline.recording.reader import Recording, read_recording
 from pipeline.workspace import Workspace, check_subject
@@ -57,7 +57,7 @@ def build_cmd(
     eta_value = p.get("dataset.eta") if eta is None else (eta if eta == "auto" else _int(eta))
     spec = FeatureSpec.from_dict({"sg": [q for q in sg.split(",") if q] if sg else p.get("dataset.sg"),
                                   "dg": p.pick(dg, "dataset.dg"), "eta": eta_value}, "options")
-    names = [s for s in subjects.split(",") if s] if subjects else p.get("subjects.all")
+    names = subject_list(subjects, "subjects.all")
     segmentation = p.pick(segmentation, "dataset.segmentation")
     recs = gesture_recordings(ws, names)
     if calibration is None and segmentation == "motion" and p.get("dataset.calibration") != "own":

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, params, progress, workspace
+from cli.common import console, params, progress, subject_list, workspace
 from pipeline.errors import UserError
 from pipeline.fileio import write_atomic, write_json
 from pipeline.recording.reader import Recording, read_recording
@@ -70,7 +70,7 @@ def calibrate_cmd(
         raise UserError("give either --recording or --from, not both")
     p = params()
     if pooled:
-        owners = [check_subject(s) for s in pooled.split(",") if s]
+        owners = subject_list(pooled)
     else:
         owners = p.get("subjects.experts") if subject == p.get("dataset.calibration") and not recording else [subject]
     recs = [read_recording(p) for p in recording] if recording else [
@@ -145,8 +145,8 @@ def eval_segmentation(
     from pipeline.segmentation.evaluation import markdown, steps, sweep_figure, table1
 
     ws, p = workspace(), params()
-    names = [check_subject(s) for s in subjects.split(",") if s] if subjects else p.get("subjects.all")
-    experts_list = [e for e in experts.split(",") if e] if experts else p.get("subjects.experts")
+    names = subject_list(subjects, "subjects.all")
+    experts_list = subject_list(experts, "subjects.experts")
     sessions = {s: _with_kinds(ws, s, {"calibration-static", "calibration-motion", "composed"}) for s in names}
     motion = MotionParams(w=p.pick(w, "segmentation.w"), k_s=p.pick(k_s, "segmentation.k_s"),
                           population=p.get("segmentation.ga.population"), mutation=p.get("segmentation.ga.mutation"),

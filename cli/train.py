@@ -5,13 +5,9 @@ from __future__ import annotations
 import numpy as np
 import typer
 
-from cli.common import console, params, progress, workspace
+from cli.common import console, params, progress, subject_list, workspace
 from pipeline.errors import UserError
-from pipeline.workspace import Workspace, check_subject
-
-
-def _subjects(text: str) -> list[str]:
-    return [check_subject(s) for s in text.split(",") if s]
+from pipeline.workspace import Workspace
 
 
 def train_params(optimizer: str | None, seed: int | None):
@@ -75,7 +71,7 @@ def train_cmd(
     methods = METHODS if model == "all" else (model,)
     if any(m not in METHODS for m in methods):
         raise UserError(f"--model must be mlp, svm or all, got {model!r}")
-    names = _subjects(subjects) if subjects else params().get("subjects.train")
+    names = subject_list(subjects, "subjects.train")
     sg, dg = _datasets(ws)
     params_ = train_params(optimizer, seed)
     heads = []
@@ -128,7 +124,7 @@ def eval_cmd(
     ws = workspace()
     sg, dg = _datasets(ws)
     everyone = sorted(set(sg.columns["subject"]))
-    tested = _subjects(subjects) if subjects else everyone
+    tested = subject_list(subjects) if subjects else everyone
     spec = FeatureSpec.from_dict(dg.meta["spec"], "dataset metadata")
     composed = {}
     calibrations = _dataset_calibrations(ws, sg) if sg.meta.get("mode") == "motion" else {}
@@ -141,7 +137,7 @@ def eval_cmd(
     p = params()
     params_ = train_params(None, p.pick(seed, "eval.seed"))
     baselines = p.pick(baselines, "eval.baselines")
-    train_subjects = _subjects(train) if train else p.get("subjects.train")
+    train_subjects = subject_list(train, "subjects.train")
     with progress(transient=True) as bar:
         task = bar.add_task("eval", total=None)
         tick = lambda what: bar.update(task, description=what, advance=1)  # noqa: E731
