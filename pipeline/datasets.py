@@ -33,6 +33,7 @@ from pipeline.features.resample import auto_eta, flat_names, flatten, resample
 from pipeline.features.spec import FeatureSpec
 from pipeline.features.static import sg_vector
 from pipeline.fileio import sha256_file, write_atomic
+from pipeline.frames import Annotation
 from pipeline.recording.reader import Recording
 
 SCHEMA_VERSION = 1
@@ -54,9 +55,13 @@ def _overlap(a0: int, a1: int, b0: int, b1: int) -> int:
     return max(0, min(a1, b1) - max(a0, b0))
 
 
-def _best(step, candidates: list[tuple[int, int]]) -> tuple[int, int] | None:
-    """The candidate span overlapping ``step`` (anything with start_ns, stop_ns, or a pair) most."""
-    start, stop = (step.start_ns, step.stop_ns) if hasattr(step, "start_ns") else step
+def _span(a: Annotation) -> tuple[int, int]:
+    return a.start_ns, a.stop_ns
+
+
+def _best(span: tuple[int, int], candidates: list[tuple[int, int]]) -> tuple[int, int] | None:
+    """The candidate span overlapping ``span`` most (None if none overlaps)."""
+    start, stop = span
     scored = [(_overlap(start, stop, s, e), s, e) for s, e in candidates]
     best = max(scored, default=(0, 0, 0))
     return (best[1], best[2]) if best[0] > 0 else None
@@ -90,8 +95,8 @@ def _composed_blocks(rec: Recording, spans: list[tuple[int, int, bool]] | None):
     truth = _truth(rec)
     for step in (a for a in rec.annotations if a.kind == "composed"):
         dg, sg = step.label.split("+")
-        d = _best(step, truth.get(("dynamic", dg), []))
-        g = _best(step, truth.get(("static", sg), []))
+        d = _best(_span(step), truth.get(("dynamic", dg), []))
+        g = _best(_span(step), truth.get(("static", sg), []))
         if spans is not None and d and g:
             d = _best(d, [(a, b) for a, b, dynamic in spans if dynamic])
             g = _best(g, [(a, b) for a, b, dynamic in spans if not dynamic])
@@ -122,7 +127,7 @@ def gesture_blocks(rec: Recording, mode: str = "oracle", calibration=None) -> li
         truth = _truth(rec)
         for step in steps:
             if truth:
-                found = _best(step, truth.get(("static" if step.kind == "sg" else "dynamic", step.label), []))
+                found = _best(_span(step), truth.get(("static" if step.kind == "sg" else "dynamic", step.label), []))
             elif step.kind == "sg":
                 found = (step.start_ns + int(0.4 * (step.stop_ns - step.start_ns)), step.stop_ns)
             else:
@@ -134,7 +139,7 @@ def gesture_blocks(rec: Recording, mode: str = "oracle", calibration=None) -> li
             raise UserError(f"--segmentation motion needs a calibration for subject {rec.subject} (hri calibrate)")
         spans = _motion_spans(rec, calibration)
         for step in steps:
-            found = _best(step, [(s, e) for s, e, d in spans if d == (step.kind == "dg")])
+            found = _best(_span(step), [(s, e) for s, e, d in spans if d == (step.kind == "dg")])
             if found:
                 out.append(GestureBlock(step.kind, step.label, step.repetition, *found))
     else:
