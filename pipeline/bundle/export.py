@@ -11,10 +11,11 @@ right after fitting, see :func:`pipeline.models.svm.GestureSVM.to_onnx`) on held
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import logging
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -69,17 +70,18 @@ def _mlp_graph(head: Head) -> onnx.ModelProto:
     return program.model_proto
 
 
-class _quiet_torch:
+@contextlib.contextmanager
+def _quiet_torch() -> Iterator[None]:
     """Silence the exporter's logging (it reports every optimisation pass at WARNING)."""
-
-    def __enter__(self) -> None:
-        self.levels = {name: logging.getLogger(name).level for name in ("torch", "onnxscript")}
-        for name in self.levels:
-            logging.getLogger(name).setLevel(logging.ERROR)
-
-    def __exit__(self, *exc: Any) -> None:
-        for name, level in self.levels.items():
-            logging.getLogger(name).setLevel(level)
+    loggers = [logging.getLogger(name) for name in ("torch", "onnxscript")]
+    levels = [log.level for log in loggers]
+    for log in loggers:
+        log.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        for log, level in zip(loggers, levels):
+            log.setLevel(level)
 
 
 def _svm_graph(head: Head) -> onnx.ModelProto:
