@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import typer
 from rich.table import Table
 
-from cli.common import console, workspace
+from cli.common import console, progress, workspace
 from pipeline.errors import UserError
 from pipeline.layout import load_layout
 from pipeline.recording import quality, tables
@@ -75,33 +76,82 @@ def info(
 
 @app.command("import")
 def import_(
-    data: Path = typer.Argument(..., help="Table: .csv or .parquet with 'time' (s) and <site>.<quantity>.<axis> columns."),
+    data: list[Path] = typer.Argument(..., help="Tables: .csv or .parquet with 'time' (s) and <site>.<quantity>.<axis> columns, "
+                                      "or a device's own CSV that the layout's table section describes. Several: one recording each."),
     layout: str = typer.Option(..., "--layout", "-l", help="Layout YAML path or built-in name (technaid-5)."),
-    subject: str = typer.Option(..., "--subject", "-s", help="Subject id (letters, digits, '_' and '-')."),
-    annotations: Path | None = typer.Option(None, "--annotations", "-a", help="Table start,stop,label[,kind,repetition] in seconds."),
-    out: Path | None = typer.Option(None, "--out", "-o", help="New recording (default: recordings/<subject>/<time>.mcap)."),
+    subject: str = typer.Option(..., "--subject", "-s", help="Subject id (letters, digits, '_' and '-'), or a template filled "
+                                "from --match, e.g. 'S{s:0>2}'."),
+    match: str | None = typer.Option(None, "--match", help="Regular expression searched in each table's file name; its named "
+                                     "groups fill the --subject template, e.g. 'subject(?P<s>\\d+)_'."),
+    annotations: Path | None = typer.Option(None, "--annotations", "-a", help="Table start,stop,label[,kind,repetition] in seconds (one table only)."),
+    out: Path | None = typer.Option(None, "--out", "-o", help="New recording (one table only; default: recordings/<subject>/<time>.mcap)."),
 ) -> None:
-    """Import a table recorded by another system into an hri recording.
+    """Import tables recorded by another system into hri recordings.
 
     Prints one line per data finding first (NaN/Inf, saturated, frozen, out-of-order,
     duplicate, gap, missing site: pipeline/recording/quality.py) with its rows and times.
+    Several tables become recordings/<subject>/<table name>.mcap each; a table whose
+    recording exists is skipped (recordings are never overwritten), so a batch can be rerun.
 
-    Example: hri recordings import wrist.csv --layout layouts/eaai.yaml --subject S01 --annotations labels.csv
+    Example: hri recordings import wrist.csv --layout my-wrist.yaml --subject S01 --annotations labels.csv
+    Example: hri recordings import ../shared/datasets/eaai-inertial-gestures/*.csv --layout layouts/eaai.yaml --match 'subject(?P<s>\\d+)_' --subject 'S{s:0>2}'
     """
-    check_subject(subject)
     lay = load_layout(layout)
-    table = tables.read_table(data)
+    if len(data) > 1 and (out or annotations):
+        raise UserError("--out and --annotations take one table; several tables are named after themselves")
+    pattern = _pattern(match)
+    ws = workspace()
+    if len(data) == 1:
+        who = check_subject(_subject(subject, pattern, data[0]))
+        _import_one(data[0], lay, who, annotations, out or ws.new_recording(who), console)
+        return
+    done = skipped = 0
+    with progress(transient=True) as bar:
+        task = bar.add_task("import", total=len(data))
+        for table_path in data:
+            who = check_subject(_subject(subject, pattern, table_path))
+            target = ws.recordings / who / f"{table_path.stem}.mcap"
+            if target.exists():
+                skipped += 1
+            else:
+                _import_one(table_path, lay, who, None, target, bar.console)
+                done += 1
+            bar.advance(task)
+    console.print(f"imported {done} tables into {ws.recordings}" + (f"; {skipped} were imported before (skipped)" if skipped else ""))
+
+
+def _pattern(match: str | None) -> re.Pattern | None:
+    try:
+        return re.compile(match) if match else None
+    except re.error as exc:
+        raise UserError(f"--match: not a regular expression ({exc})") from None
+
+
+def _subject(template: str, pattern: re.Pattern | None, path: Path) -> str:
+    """The subject id for one table: the template, filled from the named groups of ``pattern`` in its name."""
+    if pattern is None:
+        return template
+    found = pattern.search(path.name)
+    if found is None:
+        raise UserError(f"{path.name}: --match {pattern.pattern!r} does not match the file name")
+    try:
+        return template.format(**found.groupdict())
+    except (KeyError, IndexError, ValueError) as exc:
+        raise UserError(f"--subject {template!r}: cannot fill it from --match's groups {sorted(found.groupdict())} ({exc})") from None
+
+
+def _import_one(data: Path, lay, subject: str, annotations: Path | None, target: Path, out) -> None:
+    table = tables.read_table(data, lay)
     for line in quality.report(quality.check_table(*table, lay)):
-        console.print(f"warning: {data.name}: {line}", markup=False, highlight=False, soft_wrap=True)
+        out.print(f"warning: {data.name}: {line}", markup=False, highlight=False, soft_wrap=True)
     batch = tables.import_table(data, lay, table)
     stamps = [b.stamp_ns for b in batch.imu]
     ann = tables.import_annotations(annotations, int(stamps[0][0]), int(stamps[0][-1])) if annotations else ()
-    target = out or workspace().new_recording(subject)
     with RecordingWriter(target, lay, {"subject": subject, "protocol": "import", "source": f"table:{data.name}"}) as w:
         w.write(batch)
         for a in ann:
             w.annotate(a)
-    console.print(f"imported {len(stamps[0])} frames x {len(lay.sites)} sites, {len(ann)} annotations")
+    out.print(f"imported {len(stamps[0])} frames x {len(lay.sites)} sites, {len(ann)} annotations")
     print(target)
 
 

@@ -11,7 +11,15 @@ A layout is data (YAML). Each site lists its quantities with the axes present::
         quat: wxyz                                        # shorthand: axes only
 
 ``scale`` and ``offset`` (one number or one per axis) map raw device values to SI:
-``si = raw * scale + offset``. Quantities: acc (m/s²), gyr (rad/s), quat (w x y z),
+``si = raw * scale + offset``. A device that writes its own table (no header, time in
+milliseconds) describes it in an optional ``table`` section, read by
+``hri recordings import``::
+
+    table:
+      columns: [wrist.acc.x, wrist.acc.y, wrist.acc.z, -, time]   # file order; '-' skips one
+      time_scale: 0.001                                           # seconds per time unit
+
+ Quantities: acc (m/s²), gyr (rad/s), quat (w x y z),
 euler (rad, intrinsic ZYX: yaw about z, then pitch about y, then roll about x; axes x y z
 are roll, pitch, yaw) and mag (tesla).
 """
@@ -65,10 +73,28 @@ class Site:
 
 
 @dataclass(frozen=True)
+class TableFormat:
+    """How the device's own table is laid out: ``columns`` names its columns in file order
+    when it has no header row (empty: the header names them), ``time_scale`` is the seconds
+    per unit of its time column."""
+
+    columns: tuple[str, ...] = ()
+    time_scale: float = 1.0
+
+    @property
+    def is_default(self) -> bool:
+        return self == TableFormat()
+
+
+SKIP = "-"  # a table column the import ignores
+
+
+@dataclass(frozen=True)
 class Layout:
     name: str
     rate_hz: float
     sites: tuple[Site, ...]
+    table: TableFormat = TableFormat()
 
     @property
     def channels(self) -> tuple[Channel, ...]:
@@ -97,7 +123,10 @@ class Layout:
                     "offset": [c.offset for c in chans],
                 }
             sites[s.name] = q
-        return {"name": self.name, "rate_hz": self.rate_hz, "sites": sites}
+        out: dict[str, Any] = {"name": self.name, "rate_hz": self.rate_hz, "sites": sites}
+        if not self.table.is_default:
+            out["table"] = {"columns": list(self.table.columns), "time_scale": self.table.time_scale}
+        return out
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict())
@@ -134,7 +163,7 @@ def _parse(data: Any, source: str) -> Layout:
         raise UserError(f"{source}: a layout is a mapping with name, rate_hz and sites")
     unknown = set(data) - {"name", "rate_hz", "sites", "table"}
     if unknown:
-        raise _fail(source, sorted(unknown)[0], "unknown field (expected name, rate_hz, sites)")
+        raise _fail(source, sorted(unknown)[0], "unknown field (expected name, rate_hz, sites, table)")
     name = data.get("name")
     if not isinstance(name, str) or not name:
         raise _fail(source, "name", "missing or not a string")
@@ -179,7 +208,35 @@ def _parse(data: Any, source: str) -> Layout:
         if any(c.quantity == "quat" for c in channels) and any(c.quantity == "euler" for c in channels):
             raise _fail(source, field, "give the orientation once, as quat or as euler")
         sites.append(Site(site_name, tuple(channels)))
-    return Layout(name=name, rate_hz=float(rate), sites=tuple(sites))
+    channel_names = [c.name for s in sites for c in s.channels]
+    return Layout(name=name, rate_hz=float(rate), sites=tuple(sites), table=_table(data.get("table"), channel_names, source))
+
+
+def _table(data: Any, channels: list[str], source: str) -> TableFormat:
+    if data is None:
+        return TableFormat()
+    if not isinstance(data, dict):
+        raise _fail(source, "table", "a mapping with columns and time_scale")
+    extra = set(data) - {"columns", "time_scale"}
+    if extra:
+        raise _fail(source, f"table.{sorted(extra)[0]}", "unknown field (expected columns, time_scale)")
+    columns = data.get("columns", [])
+    if not isinstance(columns, list) or any(not isinstance(c, str) for c in columns):
+        raise _fail(source, "table.columns", "a list of column names in file order")
+    if columns:
+        named = [c for c in columns if c != SKIP]
+        unknown = [c for c in named if c != "time" and c not in channels]
+        if unknown:
+            raise _fail(source, "table.columns", f"{unknown[0]!r} is not 'time', '{SKIP}' or a channel of the sites")
+        if len(set(named)) != len(named):
+            raise _fail(source, "table.columns", "a column is named twice")
+        missing = [c for c in ["time", *channels] if c not in named]
+        if missing:
+            raise _fail(source, "table.columns", f"{missing[0]!r} has no column")
+    scale = _numbers(data.get("time_scale"), 1, source, "table.time_scale", 1.0)[0]
+    if not scale > 0:
+        raise _fail(source, "table.time_scale", f"must be positive, got {scale}")
+    return TableFormat(tuple(columns), scale)
 
 
 def builtin_layouts() -> list[str]:

@@ -16,7 +16,7 @@ import numpy as np
 from pipeline.errors import UserError
 from pipeline.fileio import write_new
 from pipeline.frames import QUANTITY_AXES, Annotation, Batch, ImuBatch
-from pipeline.layout import Layout
+from pipeline.layout import SKIP, Layout
 from pipeline.recording.reader import Recording
 from pipeline.rotations import euler_to_quat
 
@@ -38,22 +38,40 @@ def _rows(mask: np.ndarray, first_line: int) -> str:
     return shown + (f" and {len(idx) - _MAX_LISTED} more" if len(idx) > _MAX_LISTED else "")
 
 
-def read_table(path: str | Path) -> tuple[Any, int, str]:
-    """A table as a DataFrame of strings-or-numbers, the line number of its first row, and its kind."""
+def read_table(path: str | Path, layout: Layout | None = None) -> tuple[Any, int, str]:
+    """A table as a DataFrame of strings-or-numbers, the line number of its first row, and its kind.
+
+    A CSV is headed by its column names, unless ``layout``'s ``table`` section names them:
+    then it has no header, is read by position ('-' columns dropped) and its time column
+    is converted to seconds.
+    """
     pd = _pandas()
     path = Path(path)
     if not path.is_file():
         raise UserError(f"table not found: {path}")
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".parquet"):
+        raise UserError(f"{path}: tables are .csv or .parquet")
+    fmt = layout.table if layout is not None and suffix == ".csv" and layout.table.columns else None
     try:
-        if path.suffix.lower() == ".parquet":
+        if suffix == ".parquet":
             return pd.read_parquet(path), 0, "row"
-        if path.suffix.lower() == ".csv":
-            return pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True), 2, "line"
+        df = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True, header=None if fmt else "infer")
     except (ValueError, OSError) as exc:
         raise UserError(f"{path}: cannot read the table ({str(exc).splitlines()[0]})") from None
     except pd.errors.ParserError as exc:
         raise UserError(f"{path}: not a valid CSV table ({str(exc).splitlines()[0]})") from None
-    raise UserError(f"{path}: tables are .csv or .parquet")
+    if fmt is None:
+        return df, 2, "line"
+    if df.shape[1] != len(fmt.columns):
+        raise UserError(f"{path}: {df.shape[1]} columns, but layout {layout.name!r} describes {len(fmt.columns)} "
+                        f"({', '.join(fmt.columns[:3])}, ...)")
+    df.columns = list(fmt.columns)
+    df = df.drop(columns=SKIP, errors="ignore")
+    seconds, text = numbers(df, "time")
+    if not text.any():  # else the import names the text cells
+        df["time"] = seconds * fmt.time_scale
+    return df, 1, "line"
 
 
 def numbers(df: Any, column: str) -> tuple[np.ndarray, np.ndarray]:
@@ -79,7 +97,7 @@ def _numeric(df: Any, column: str, path: Path, first: int, unit: str) -> np.ndar
 def import_table(path: str | Path, layout: Layout, table: tuple[Any, int, str] | None = None) -> Batch:
     """Read a table (or take ``read_table``'s result) into one Batch of SI frames; every check names the column and rows."""
     path = Path(path)
-    df, first, unit = table if table is not None else read_table(path)
+    df, first, unit = table if table is not None else read_table(path, layout)
     if "time" not in df.columns:
         raise UserError(f"{path}: no 'time' column (seconds)")
     wanted = {c.name for c in layout.channels}
