@@ -11,7 +11,7 @@ from cli.common import console, params, progress, subject_list, workspace
 from pipeline.errors import UserError
 from pipeline.fileio import write_atomic, write_json
 from pipeline.recording.reader import Recording, read_recording
-from pipeline.segmentation.session import Calibration, MotionParams, block_table, calibrate, segment
+from pipeline.segmentation.session import Calibration, MotionParams, block_table, calibrate, calibrate_by_count, segment
 from pipeline.workspace import Workspace, check_subject
 
 
@@ -48,6 +48,11 @@ def calibrate_cmd(
     pooled: str | None = typer.Option(None, "--from", help="Pool the newest calibration blocks of these subjects, e.g. A,B "
                                       "(the paper's shared calibration; --subject names the result). Default: the subject's own, "
                                       "and for params.yaml's dataset.calibration name (experts) its subjects.experts."),
+    blocks: int | None = typer.Option(None, "--blocks", min=1, help="Recordings without calibration blocks: find the thresholds that "
+                                      "segment each into this many dynamic blocks (block-count fitness; --from then takes every "
+                                      "recording of those subjects)."),
+    w_range: str | None = typer.Option(None, "--w-range", help="With --blocks: calibrate the window too, within LOW:HIGH frames."),
+    min_dynamic_s: float = typer.Option(0.0, "--min-dynamic-s", min=0.0, help="With --blocks: dynamic blocks shorter than this are not counted."),
     plot: bool = typer.Option(False, "--plot", help="Also write the GA convergence curve (PNG)."),
     w: int | None = typer.Option(None, "--w", min=1, help="Sliding window, frames (eq. 1; default: params.yaml segmentation.w)."),
     k_s: float | None = typer.Option(None, "--k-s", min=0.0, help="Threshold sensitivity (eq. 3; segmentation.k_s)."),
@@ -59,31 +64,46 @@ def calibrate_cmd(
     """Find the subject's motion thresholds t0 with the GA on the calibration blocks.
 
     Writes artifacts/calibration/<subject>.json (thresholds, w, k_s, GA parameters, best
-    fitness per generation, the recordings and their sha256).
+    fitness per generation, the recordings and their sha256). The paper's fitness is the
+    error on a static and a slow-motion calibration block; for recordings that have none
+    but a known number of gestures each, --blocks N scores how many are cut into N.
 
     Example: hri calibrate --subject C --plot
     Example: hri calibrate --subject experts --from A,B
+    Example: hri calibrate --subject eaai --from S01,S02,S03,S04,S05 --blocks 9 --w-range 20:100
     """
     ws = workspace()
     check_subject(subject)
     if recording and pooled:
         raise UserError("give either --recording or --from, not both")
+    if blocks is None and (w_range or min_dynamic_s):
+        raise UserError("--w-range and --min-dynamic-s go with --blocks (the block-count fitness)")
     p = params()
     if pooled:
         owners = subject_list(pooled)
     else:
         owners = p.get("subjects.experts") if subject == p.get("dataset.calibration") and not recording else [subject]
-    recs = [read_recording(p) for p in recording] if recording else [
-        _with_kinds(ws, s, {"calibration-static", "calibration-motion"}) for s in owners]
+    if recording:
+        recs = [read_recording(p) for p in recording]
+    elif blocks is not None:
+        recs = [read_recording(path) for s in owners for path in ws.subject_recordings(s)]
+        if not recs:
+            raise UserError(f"no recordings of {', '.join(owners)} under {ws.recordings}")
+    else:
+        recs = [_with_kinds(ws, s, {"calibration-static", "calibration-motion"}) for s in owners]
     motion = MotionParams(p.pick(w, "segmentation.w"), p.pick(k_s, "segmentation.k_s"), p.pick(population, "segmentation.ga.population"),
                           p.pick(mutation, "segmentation.ga.mutation"), p.pick(generations, "segmentation.ga.generations"),
-                          p.pick(seed, "segmentation.ga.seed"))
-    cal = calibrate(recs, subject, motion)
+                          p.pick(seed, "segmentation.ga.seed"), min_dynamic_s=min_dynamic_s)
+    if blocks is None:
+        cal = calibrate(recs, subject, motion)
+    else:
+        cal = calibrate_by_count(recs, subject, blocks, motion, _range(w_range) if w_range else None)
     out = write_json(calibration_path(ws, subject), cal.to_json())
     write_json(out.with_suffix(".convergence.json"),  # DVC plot data: best fitness per generation
                [{"generation": i, "error": e} for i, e in enumerate(cal.history)])
-    console.print(f"subject {subject}: {len(cal.features)} features, calibration error {100 * cal.error:.1f} % after "
-                  f"{motion.generations} generations (first {100 * cal.history[0]:.1f} %)")
+    what = "calibration error" if blocks is None else f"recordings not cut into {blocks} blocks"
+    console.print(f"subject {subject}: {len(cal.features)} features, {what} {100 * cal.error:.1f} % after "
+                  f"{motion.generations} generations (best fitness at first {100 * cal.history[0]:.1f} %), w = {cal.params.w}")
     for name, value in zip(cal.features, cal.thresholds):
         console.print(f"  {name:<24} t0 = {value:.4f}")
     if plot:
@@ -92,6 +112,14 @@ def calibrate_cmd(
 
         console.print(save_figure(convergence_figure(cal), out.with_suffix(".png")))
     print(out)
+
+
+def _range(text: str) -> tuple[int, int]:
+    try:
+        low, high = (int(v) for v in text.split(":"))
+    except ValueError:
+        raise UserError(f"--w-range takes LOW:HIGH in whole frames, e.g. 20:100; got {text!r}") from None
+    return low, high
 
 
 def segment_cmd(

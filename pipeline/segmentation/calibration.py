@@ -1,10 +1,11 @@
 """GA calibration of the threshold vector t0 (paper section 2, eq. 3), with DEAP.
 
 Genes are the thresholds, one per motion feature, bounded by the feature's minimum and
-maximum over the calibration data. The fitness is pluggable: any callable mapping a
-(P, p) array of threshold vectors to P errors to minimise. ``BlockError`` is the paper's:
-the segmentation error on equal-length static and slow-motion calibration blocks. The
-whole population is scored in one vectorised call per generation.
+maximum over the calibration data. The fitness is pluggable: any object with ``bounds``
+and a call mapping a (P, genes) array to P errors to minimise. ``BlockError`` is the
+paper's: the segmentation error on equal-length static and slow-motion calibration
+blocks. ``BlockCount`` needs no calibration blocks, only recordings with a known number
+of gestures each. The whole population is scored in one vectorised call per generation.
 """
 
 from __future__ import annotations
@@ -71,6 +72,104 @@ class BlockError:
         return (np.abs(np.log(np.maximum(thresholds, floor)) - target) / span).mean(axis=1)
 
 
+def dynamic_counts(features: np.ndarray, thresholds: np.ndarray, w: int, k_s: float, min_frames: int = 0) -> np.ndarray:
+    """Dynamic blocks per threshold vector (P, p) in one recording's features (n, p): runs of
+    m(i) = 1 lasting at least ``min_frames`` once their w - 1 detection frames are taken off
+    (``blocks_from_motion``'s correction)."""
+    m = window_any(exceedances(features, thresholds, k_s), w)
+    edges = np.diff(m.astype(np.int8), axis=1, prepend=0, append=0)
+    rows, starts = np.nonzero(edges == 1)
+    _, stops = np.nonzero(edges == -1)  # row-major: the k-th stop closes the k-th start
+    length = stops - starts - np.where(stops < m.shape[1], w - 1, 0)
+    return np.bincount(rows[length >= min_frames], minlength=len(m))
+
+
+@dataclass(frozen=True)
+class BlockCount:
+    """For recordings without calibration blocks, each known to hold ``expected`` gestures
+    with pauses between them: the fraction of recordings not segmented into exactly that
+    many dynamic blocks, plus a hundredth of the mean miss |count - expected| / expected,
+    so that among equal scores the GA moves toward nearer counts.
+
+    Many vectors cut the calibration recordings equally well. Ties are broken, by at most
+    ``tie_break`` recordings' worth, toward the most sensitive of them: the lowest
+    thresholds (log scale, within the bounds) and the longest window, the detector that
+    merges the most while still separating the calibration gestures. A gesture with a
+    pause inside it (one the calibration subjects may not make) then stays one block
+    more often; on EAAI this held-out figure rose from 81 % to 86 % (bench/real_data.py).
+
+    Blocks shorter than ``min_frames`` are not counted (a bump, not a gesture; the live
+    recognizer also drops DGs shorter than its ``dg_min_s``). With ``w_bounds`` the window
+    w is a gene too, the last one, rounded to whole frames: how long a pause must be to
+    split two gestures is then learnt from the data instead of fixed.
+
+    Upper bounds are each feature's 99.5th percentile: at k_s times that, a feature is
+    silent, which the GA may choose for a noisy one.
+    """
+
+    recordings: tuple[np.ndarray, ...]
+    expected: int = 9
+    w: int = 20
+    k_s: float = 3.0
+    min_frames: int = 0
+    w_bounds: tuple[int, int] | None = None
+    tie_break: float = 0.5  # in recordings: never outweighs one recording cut wrong
+
+    def __post_init__(self) -> None:
+        if not self.recordings:
+            raise UserError("block-count calibration needs at least one recording")
+        if len({r.shape[1] for r in self.recordings}) != 1:
+            raise UserError("block-count calibration recordings have different features")
+        if self.expected < 1:
+            raise UserError(f"the expected number of gestures per recording must be at least 1, got {self.expected}")
+        if self.w_bounds is not None and not 1 <= self.w_bounds[0] <= self.w_bounds[1]:
+            raise UserError(f"the window range must be 1 <= low <= high frames, got {self.w_bounds}")
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        both = np.vstack(self.recordings)
+        lo, hi = np.nanmin(both, axis=0), np.nanpercentile(both, 99.5, axis=0)
+        if self.w_bounds is None:
+            return lo, hi
+        return np.r_[lo, self.w_bounds[0]], np.r_[hi, self.w_bounds[1]]
+
+    def windows(self, genes: np.ndarray) -> np.ndarray:
+        """The window of each individual (P,): its last gene, or the fixed ``w``."""
+        genes = np.atleast_2d(genes)
+        return np.rint(genes[:, -1]).astype(int) if self.w_bounds else np.full(len(genes), self.w)
+
+    def thresholds(self, genes: np.ndarray) -> np.ndarray:
+        genes = np.atleast_2d(genes)
+        return genes[:, :-1] if self.w_bounds else genes
+
+    def counts(self, genes: np.ndarray) -> np.ndarray:
+        """Dynamic blocks per individual and recording (P, R)."""
+        genes = np.atleast_2d(np.asarray(genes, dtype=float))
+        windows, thresholds = self.windows(genes), self.thresholds(genes)
+        out = np.zeros((len(genes), len(self.recordings)), dtype=int)
+        for w in np.unique(windows):
+            rows = windows == w
+            for j, features in enumerate(self.recordings):
+                out[rows, j] = dynamic_counts(features, thresholds[rows], int(w), self.k_s, self.min_frames)
+        return out
+
+    def __call__(self, genes: np.ndarray) -> np.ndarray:
+        c = self.counts(genes)
+        miss = (c != self.expected).mean(axis=1) + 0.01 * np.abs(c - self.expected).mean(axis=1) / self.expected
+        return miss + self.tie_break / len(self.recordings) * self._insensitivity(np.atleast_2d(genes))
+
+    def _insensitivity(self, genes: np.ndarray) -> np.ndarray:
+        """0 for the lowest thresholds and longest window within the bounds, 1 for the opposite."""
+        lo, hi = self.bounds
+        p = genes.shape[1] - (1 if self.w_bounds else 0)
+        floor = np.maximum(lo[:p], 1e-9)
+        span = np.maximum(np.log(np.maximum(hi[:p], floor)) - np.log(floor), 1e-9)
+        rank = ((np.log(np.maximum(genes[:, :p], floor)) - np.log(floor)) / span).mean(axis=1)
+        if not self.w_bounds:
+            return rank
+        return (rank + (hi[-1] - genes[:, -1]) / max(hi[-1] - lo[-1], 1)) / 2
+
+
 @dataclass
 class ThresholdCalibrator:
     """Find t0 minimising ``fitness`` within ``bounds`` (paper: population 100, mutation 0.075).
@@ -89,6 +188,7 @@ class ThresholdCalibrator:
     history_: list[float] = field(default_factory=list, init=False)
 
     def fit(self, fitness: Fitness, bounds: tuple[np.ndarray, np.ndarray]) -> ThresholdCalibrator:
+        """Run the GA; ``thresholds_`` is the best gene vector, ``history_`` the best error per generation."""
         from deap import base, creator, tools
 
         lo, hi = (np.asarray(b, dtype=float) for b in bounds)

@@ -6,8 +6,11 @@ times any threshold above 3.3 m/s² would also hide real motion), so the acceler
 feature is the norm of the *dynamic* acceleration |a - g_s|. Where a site reports its
 orientation, g_s = R^T (0, 0, g) is exact and has no lag. Where it does not (raw
 imported layouts), g_s is a causal low-pass of a (time constant ``gravity_tau_s``), the
-same recursion offline and online. Layouts without a gyro, or with partial axes, give
-the features that exist (norms over the axes present).
+same recursion offline and online. Such raw sites also carry their gyroscope's zero-rate
+offset (a few counts that differ per part and drift with temperature), which a norm would
+read as constant rotation: it is removed by a slower causal low-pass (``gyro_bias_tau_s``);
+an orientation-reporting IMU has compensated it already. Layouts without a gyro, or with
+partial axes, give the features that exist (norms over the axes present).
 """
 
 from __future__ import annotations
@@ -40,8 +43,11 @@ def _gravity_in_sensor(quat_wxyz: np.ndarray) -> np.ndarray:
     return G * np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
 
 
-def _lowpass_coefficient(rate_hz: float, tau_s: float) -> float:
-    return 1.0 - np.exp(-1.0 / (rate_hz * tau_s))
+def _lowpass(x: np.ndarray, rate_hz: float, tau_s: float) -> np.ndarray:
+    """Causal first-order low-pass along frames, started at the first frame's value."""
+    alpha = 1.0 - np.exp(-1.0 / (rate_hz * tau_s))
+    first = x[:1] if len(x) else np.zeros((1, x.shape[1]))
+    return lfilter([alpha], [1.0, alpha - 1.0], x, axis=0, zi=(1 - alpha) * first)[0]
 
 
 def feature_names(layout: Layout) -> tuple[str, ...]:
@@ -56,22 +62,23 @@ def feature_names(layout: Layout) -> tuple[str, ...]:
     return tuple(names)
 
 
-def site_features(layout: Layout, b: ImuBatch, gravity_tau_s: float = 0.5) -> dict[str, np.ndarray]:
+def site_features(layout: Layout, b: ImuBatch, gravity_tau_s: float = 0.5, gyro_bias_tau_s: float = 5.0) -> dict[str, np.ndarray]:
     """The motion features of one site's frames, by feature name."""
     site = layout.site(b.site)
     out: dict[str, np.ndarray] = {}
     if site.has("gyr"):
         axes = [c.index for c in site.channels if c.quantity == "gyr"]
-        out[f"{site.name}.gyr"] = np.sqrt((b.gyr[:, axes] ** 2).sum(axis=1))
+        gyr = b.gyr[:, axes]
+        if b.quat is None:
+            gyr = gyr - _lowpass(gyr, layout.rate_hz, gyro_bias_tau_s)
+        out[f"{site.name}.gyr"] = np.sqrt((gyr ** 2).sum(axis=1))
     if site.has("acc"):
         axes = [c.index for c in site.channels if c.quantity == "acc"]
         acc = b.acc[:, axes]
         if b.quat is not None and len(axes) == 3:
             gravity = _gravity_in_sensor(b.quat)
         else:
-            alpha = _lowpass_coefficient(layout.rate_hz, gravity_tau_s)
-            first = acc[:1] if len(acc) else np.zeros((1, len(axes)))
-            gravity = lfilter([alpha], [1.0, alpha - 1.0], acc, axis=0, zi=(1 - alpha) * first)[0]
+            gravity = _lowpass(acc, layout.rate_hz, gravity_tau_s)
         out[f"{site.name}.acc"] = np.sqrt(((acc - gravity) ** 2).sum(axis=1))
     return out
 

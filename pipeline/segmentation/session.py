@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -11,7 +11,7 @@ from pipeline.errors import UserError
 from pipeline.fileio import sha256_file
 from pipeline.recording.reader import Recording
 from pipeline.segmentation.blocks import Blocks, blocks_from_motion
-from pipeline.segmentation.calibration import BlockError, ThresholdCalibrator
+from pipeline.segmentation.calibration import BlockCount, BlockError, ThresholdCalibrator
 from pipeline.segmentation.features import FeatureTable, motion_features
 from pipeline.segmentation.metrics import TruthBlocks
 from pipeline.segmentation.motion import OfflineMotion
@@ -30,6 +30,7 @@ class MotionParams:
     generations: int = 40
     seed: int = 0
     trim_s: float = 0.5  # calibration block edges left out (the worker reacting, settling)
+    min_dynamic_s: float = 0.0  # shorter dynamic blocks are not gestures (block-count fitness, order labels)
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,7 @@ class Calibration:
     error: float
     history: tuple[float, ...]
     recordings: tuple[dict[str, str], ...]  # path and sha256 of each calibration recording
+    fitness: str = "block-error"  # or "block-count:<expected>"
 
     @property
     def motion(self) -> OfflineMotion:
@@ -62,7 +64,7 @@ class Calibration:
             thresholds = data["thresholds"]
             return cls(data["subject"], tuple(thresholds), tuple(float(v) for v in thresholds.values()),
                        MotionParams(**data["params"]), float(data["error"]), tuple(data["history"]),
-                       tuple(data["recordings"]))
+                       tuple(data["recordings"]), str(data.get("fitness", "block-error")))
         except (KeyError, TypeError, AttributeError, ValueError):
             raise UserError(f"{source}: not a calibration file written by hri calibrate") from None
 
@@ -113,17 +115,44 @@ def fit_thresholds(static: np.ndarray, motion: np.ndarray, params: MotionParams)
     return ga, float(fitness(ga.thresholds_[None, :])[0])
 
 
+def _feature_tables(recordings: list[Recording]) -> list[FeatureTable]:
+    tables = [motion_features(r) for r in recordings]
+    for r, t in zip(recordings, tables):
+        if t.names != tables[0].names:
+            raise UserError(f"{r.path} has motion features {', '.join(t.names)}, unlike {recordings[0].path}")
+    return tables
+
+
+def _calibration(recordings: list[Recording], subject: str, names: tuple[str, ...], ga: ThresholdCalibrator,
+                 error: float, params: MotionParams, fitness: str) -> Calibration:
+    return Calibration(subject, names, tuple(ga.thresholds_[:len(names)].tolist()), params, error, tuple(ga.history_),
+                       tuple({"path": str(r.path), "sha256": sha256_file(r.path)} for r in recordings), fitness)
+
+
 def calibrate(recordings: list[Recording], subject: str, params: MotionParams = MotionParams()) -> Calibration:
     """GA thresholds from the calibration blocks of one or more recordings (pooled)."""
-    tables = [motion_features(r) for r in recordings]
-    names = tables[0].names
-    for r, t in zip(recordings, tables):
-        if t.names != names:
-            raise UserError(f"{r.path} has motion features {', '.join(t.names)}, unlike {recordings[0].path}")
+    tables = _feature_tables(recordings)
     blocks = [calibration_blocks(r, t, params.trim_s) for r, t in zip(recordings, tables)]
     ga, error = fit_thresholds(np.vstack([b[0] for b in blocks]), np.vstack([b[1] for b in blocks]), params)
-    return Calibration(subject, names, tuple(ga.thresholds_.tolist()), params, error, tuple(ga.history_),
-                       tuple({"path": str(r.path), "sha256": sha256_file(r.path)} for r in recordings))
+    return _calibration(recordings, subject, tables[0].names, ga, error, params, "block-error")
+
+
+def calibrate_by_count(recordings: list[Recording], subject: str, expected: int, params: MotionParams = MotionParams(),
+                       w_range: tuple[int, int] | None = None) -> Calibration:
+    """GA thresholds (and with ``w_range`` the window) that segment each recording into
+    ``expected`` dynamic blocks (``BlockCount``); the error is the share of recordings missed."""
+    tables = _feature_tables(recordings)
+    fitness = BlockCount(tuple(t.values for t in tables), expected, params.w, params.k_s,
+                         min_dynamic_frames(params, recordings[0].layout.rate_hz), w_range)
+    ga = ThresholdCalibrator(params.population, params.generations, params.mutation, seed=params.seed).fit(fitness, fitness.bounds)
+    best = ga.thresholds_[None, :]
+    params = replace(params, w=int(fitness.windows(best)[0]))
+    error = float((fitness.counts(best)[0] != expected).mean())
+    return _calibration(recordings, subject, tables[0].names, ga, error, params, f"block-count:{expected}")
+
+
+def min_dynamic_frames(params: MotionParams, rate_hz: float) -> int:
+    return int(round(params.min_dynamic_s * rate_hz))
 
 
 def segment(rec: Recording, calibration: Calibration) -> tuple[FeatureTable, Blocks]:
