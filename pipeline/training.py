@@ -17,7 +17,8 @@ from pipeline.datasets import Dataset
 from pipeline.errors import UserError
 from pipeline.features.scaling import RangeScaler
 
-METHODS = ("mlp", "svm")
+METHODS = ("mlp", "svm")  # the paper's
+STORABLE = METHODS + ("cnn",)  # heads hri stores and exports; cnn is for DGs (beyond the paper)
 BASELINES = {"sg": ("rf",), "dg": ("dtw", "minirocket")}
 
 
@@ -34,7 +35,8 @@ class TrainParams:
     seed: int = 0
 
 
-def make_model(kind: str, method: str, params: TrainParams, eta: int = 42) -> Any:
+def make_model(kind: str, method: str, params: TrainParams, channels: int = 12) -> Any:
+    """An unfitted model; ``channels`` is the values per DG frame (the series baselines read them back)."""
     if method == "mlp":
         from pipeline.models.mlp import GestureMLP
 
@@ -44,15 +46,21 @@ def make_model(kind: str, method: str, params: TrainParams, eta: int = 42) -> An
         from pipeline.models.svm import GestureSVM
 
         return GestureSVM(seed=params.seed)
+    if method == "cnn":
+        if kind != "dg":
+            raise UserError("cnn heads classify DG series; use mlp or svm for SGs")
+        from pipeline.models.cnn import GestureCNN
+
+        return GestureCNN(channels=channels, seed=params.seed)
     from pipeline.models import baselines
 
     if method == "rf":
         return baselines.RandomForest(seed=params.seed)
     if method == "dtw":
-        return baselines.DtwNearestNeighbour()
+        return baselines.DtwNearestNeighbour(eta_channels=channels)
     if method == "minirocket":
-        return baselines.MiniRocket(seed=params.seed)
-    raise UserError(f"unknown model {method!r}: use {', '.join(METHODS)}")
+        return baselines.MiniRocket(seed=params.seed, eta_channels=channels)
+    raise UserError(f"unknown model {method!r}: use {', '.join(STORABLE)}")
 
 
 @dataclass
@@ -76,11 +84,13 @@ class Head:
 
 
 def fit_head(kind: str, method: str, x: np.ndarray, y: np.ndarray, params: TrainParams, eta: int = 42) -> Head:
+    """A head fitted on raw vectors ``x``; a DG vector holds ``eta`` frames."""
     if len(x) == 0:
         raise UserError(f"no {kind.upper()} training samples (build the datasets with hri dataset build)")
     t = time.perf_counter()
     scaler = RangeScaler().fit(x)
-    model = make_model(kind, method, params, eta).fit(scaler.transform(x), np.asarray(y))
+    channels = x.shape[1] // eta if kind == "dg" else 0
+    model = make_model(kind, method, params, channels).fit(scaler.transform(x), np.asarray(y))
     return Head(kind, method, scaler, model, time.perf_counter() - t)
 
 

@@ -23,13 +23,12 @@ from typing import Any, Self
 
 import numpy as np
 import torch
-from sklearn.base import BaseEstimator, ClassifierMixin
 from torch import nn
 
 from pipeline.errors import UserError
 from pipeline.models.checks import check_labels, check_samples
 from pipeline.models.scg import SCG
-from pipeline.models.torchutil import torch_settings
+from pipeline.models.torchutil import TorchClassifier, torch_settings
 
 _OPTIMIZERS = ("scg", "adam")
 
@@ -47,7 +46,7 @@ def _network(n_in: int, hidden: tuple[int, ...], n_out: int, seed: int) -> nn.Se
     return nn.Sequential(*layers)
 
 
-class GestureMLP(ClassifierMixin, BaseEstimator):
+class GestureMLP(TorchClassifier):
     """A multi-layer network classifying feature vectors (n, d) into string labels.
 
     ``hidden`` gives the tanh layer sizes; ``optimizer`` is ``"scg"`` (Møller, no learning
@@ -138,31 +137,6 @@ class GestureMLP(ClassifierMixin, BaseEstimator):
         self.n_iter_ = it
         self.fit_seconds_ = time.perf_counter() - start
         return self
-
-    def _fitted(self) -> nn.Sequential:
-        if not hasattr(self, "network_"):
-            raise RuntimeError("GestureMLP is not fitted: call fit or load_state_dict first")
-        return self.network_
-
-    def predict_proba(self, X: Any) -> np.ndarray:
-        """Softmax outputs (n, k), float64, each row summing to 1, columns in ``classes_`` order."""
-        net = self._fitted()
-        x = torch.from_numpy(check_samples(X, self.n_features_in_))
-        with torch_settings(self.threads), torch.inference_mode():
-            return torch.softmax(net(x), dim=1).numpy()
-
-    def predict(self, X: Any) -> np.ndarray:
-        """The class of highest probability for each sample (n,)."""
-        proba = self.predict_proba(X)
-        return self.classes_[proba.argmax(axis=1)]
-
-    def state_dict(self) -> dict[str, Any]:
-        """Parameters, classes, weights and training record: tensors and plain values only."""
-        net = self._fitted()
-        return {"params": self.get_params(), "classes": self.classes_.tolist(),
-                "n_features_in": self.n_features_in_, "network": net.state_dict(),
-                "history": self.history_, "n_iter": self.n_iter_, "best_iter": self.best_iter_,
-                "fit_seconds": self.fit_seconds_}
 
     def load_state_dict(self, state: dict[str, Any]) -> Self:
         """Restore what :meth:`state_dict` gave (e.g. read with ``torch.load(..., weights_only=True)``)."""

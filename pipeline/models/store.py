@@ -1,7 +1,7 @@
 """Trained heads on disk without pickle: torch state dicts, ONNX for the SVM, JSON for the rest.
 
 ``artifacts/models/`` holds, per head, ``<kind>-<method>.scaler.json`` and either
-``<kind>-mlp.pt`` (a state dict read back with ``torch.load(weights_only=True)``) or
+``<kind>-mlp.pt`` / ``dg-cnn.pt`` (a state dict read back with ``torch.load(weights_only=True)``) or
 ``<kind>-svm.onnx`` (converted by skl2onnx right after fitting; run by onnxruntime), plus
 ``training.json``: subjects, parameters, dataset hashes, timings and learning curves.
 """
@@ -18,6 +18,7 @@ from pipeline.fileio import write_atomic, write_json
 from pipeline.training import Head
 
 TRAINING = "training.json"
+TORCH = ("mlp", "cnn")  # methods stored as torch state dicts
 
 
 def save(heads: list[Head], folder: str | Path, record: dict[str, Any]) -> Path:
@@ -28,7 +29,7 @@ def save(heads: list[Head], folder: str | Path, record: dict[str, Any]) -> Path:
     for h in heads:
         stem = f"{h.kind}-{h.method}"
         write_json(folder / f"{stem}.scaler.json", h.scaler.to_dict())
-        if h.method == "mlp":
+        if h.method in TORCH:
             write_atomic(folder / f"{stem}.pt", lambda tmp, m=h.model: torch.save(m.state_dict(), tmp))
         elif h.method == "svm":
             onnx = h.model.to_onnx()
@@ -36,7 +37,7 @@ def save(heads: list[Head], folder: str | Path, record: dict[str, Any]) -> Path:
         else:
             raise UserError(f"{h.method} heads are for evaluation only and are not stored")
         entry = {"kind": h.kind, "method": h.method, "classes": h.classes.tolist(), "fit_seconds": h.fit_seconds}
-        if h.method == "mlp":
+        if h.method in TORCH:
             entry.update(n_iter=h.model.n_iter_, best_iter=h.model.best_iter_, history=h.model.history_)
         else:
             entry["onnx_max_diff"] = h.model.onnx_max_diff_  # against scikit-learn, on the support vectors
@@ -63,16 +64,17 @@ def load(folder: str | Path) -> tuple[dict[tuple[str, str], Head], dict[str, Any
 
 
 def _model(stem: Path, entry: dict[str, Any]) -> Any:
-    if entry["method"] == "mlp":
+    if entry["method"] in TORCH:
         import torch
 
+        from pipeline.models.cnn import GestureCNN
         from pipeline.models.mlp import GestureMLP
 
         try:
             state = torch.load(f"{stem}.pt", weights_only=True)
         except (RuntimeError, OSError, EOFError) as exc:
             raise UserError(f"{stem}.pt: not a readable torch state ({str(exc).splitlines()[0]})") from None
-        return GestureMLP().load_state_dict(state)
+        return (GestureMLP() if entry["method"] == "mlp" else GestureCNN()).load_state_dict(state)
     from pipeline.models.svm import OnnxClassifier
 
     return OnnxClassifier(Path(f"{stem}.onnx").read_bytes(), entry["classes"])
