@@ -16,13 +16,14 @@ app = typer.Typer(help="Inspect and verify bundles.", no_args_is_help=True)
 
 def export_cmd(
     models: Path | None = typer.Option(None, "--models", help="Trained models (default: artifacts/models)."),
-    model: str | None = typer.Option(None, "--model", help="Which heads go in: mlp (the paper's) or svm (default: params.yaml export.model)."),
+    model: str | None = typer.Option(None, "--model", help="Which heads go in: mlp (the paper's), svm, or cnn (DG only; default: params.yaml export.model)."),
     version: str | None = typer.Option(None, "--version", help="Semantic version X.Y.Z (default: the newest bundle's, "
                                        "bumped: patch if labels, inputs, layout and features are unchanged, else minor)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds to ship "
                                             "(default: the calibration the datasets were segmented with, else params.yaml's dataset.calibration)."),
 ) -> None:
-    """Write artifacts/bundles/hri-<version>.onnx: both heads in one ONNX graph, with its manifest.
+    """Write artifacts/bundles/hri-<version>.onnx: the heads (SG and DG, or the one kind the
+    datasets hold) in one ONNX graph, with its manifest.
 
     Scaling is inside the graph (raw feature vectors in, probabilities out). The manifest
     (metadata_props["hri.manifest"]) holds the labels, layout, feature spec, segmentation
@@ -37,29 +38,30 @@ def export_cmd(
     from pipeline.bundle import export
     from pipeline.fileio import sha256_file
     from pipeline.models import store
+    from pipeline.training import STORABLE
 
     ws = workspace()
     model = params().pick(model, "export.model")
-    if model not in ("mlp", "svm"):
-        raise UserError(f"--model must be mlp or svm, got {model!r}")
+    if model not in STORABLE:
+        raise UserError(f"--model must be one of {', '.join(STORABLE)}, got {model!r}")
     heads, record = store.load(models or ws.artifacts / "models")
-    missing = [k for k in ("sg", "dg") if (k, model) not in heads]
+    found = _datasets(ws)
+    missing = [k for k in found if (k, model) not in heads]
     if missing:
         raise UserError(f"no trained {model} head for {', '.join(m.upper() for m in missing)} (run hri train --model {model})")
-    sg, dg = _datasets(ws)
-    for kind in ("sg", "dg"):
+    for kind in found:
         now = sha256_file(ws.artifacts / "datasets" / f"{kind}.parquet")
         if record.get("datasets", {}).get(kind) != now:
             raise UserError(f"artifacts/datasets/{kind}.parquet changed since the models were trained; run hri train again")
-    held_out, notes = export.held_out({"sg": sg, "dg": dg}, record["subjects"])
-    calibration = calibration or dataset_calibration_path(ws, sg)
+    held_out, notes = export.held_out(found, record["subjects"])
+    calibration = calibration or dataset_calibration_path(ws, next(iter(found.values())))
     cal = load_calibration(calibration) if calibration else None
     metrics_path = ws.artifacts / "reports" / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None
-    info = export.manifest_info(sg, dg, record, cal, sha256_file(calibration) if calibration else None, metrics, model, notes)
-    path, manifest = export.write(ws.artifacts / "bundles", {k: heads[(k, model)] for k in ("sg", "dg")}, held_out, info, version)
+    info = export.manifest_info(found, record, cal, sha256_file(calibration) if calibration else None, metrics, model, notes)
+    path, manifest = export.write(ws.artifacts / "bundles", {k: heads[(k, model)] for k in found}, held_out, info, version)
     for kind, p in manifest["parity"].items():
-        console.print(f"{kind.upper()} {model}: ONNX Runtime = {'torch' if model == 'mlp' else 'scikit-learn'} on "
+        console.print(f"{kind.upper()} {model}: ONNX Runtime = {'scikit-learn' if model == 'svm' else 'torch'} on "
                       f"{p['samples']} held-out samples (max |Δp| {p['max_abs_diff']:.1e}, same decisions)")
     if cal is None:
         console.print("no calibration shipped: hri deploy will need --calibration")
@@ -85,8 +87,7 @@ def inspect_cmd(
     table = Table(show_header=False, title=f"{path}: hri bundle {m['version']} (format {m['format_version']})")
     table.add_column(style="bold")
     table.add_column()
-    for kind in ("sg", "dg"):
-        h = m["heads"][kind]
+    for kind, h in m["heads"].items():
         table.add_row(f"{kind.upper()} head", f"{h['method']}, {h['n_features']} features -> {len(h['labels'])} classes: "
                       f"{', '.join(h['labels'])}")
     layout = m["layout"]

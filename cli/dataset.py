@@ -15,17 +15,18 @@ from pipeline.workspace import Workspace, check_subject
 app = typer.Typer(help="Build and inspect the classifier datasets.", no_args_is_help=True)
 
 
-def gesture_recordings(ws: Workspace, subjects: list[str]) -> list[Recording]:
-    """Every intact recording of these subjects with SG or DG steps, oldest first."""
+def gesture_recordings(ws: Workspace, subjects: list[str], steps: bool = True) -> list[Recording]:
+    """Every intact recording of these subjects, oldest first: those with SG or DG steps, or all."""
     out = []
     for s in subjects:
         found = []
         for path in ws.subject_recordings(check_subject(s)):
             rec = read_recording(path)
-            if any(a.kind in ("sg", "dg") for a in rec.annotations):
+            if not steps or any(a.kind in ("sg", "dg") for a in rec.annotations):
                 found.append(rec)
         if not found:
-            raise UserError(f"subject {s} has no recording with gesture steps under {ws.recordings}; "
+            what = "gesture steps" if steps else "recordings"
+            raise UserError(f"subject {s} has no {what} under {ws.recordings}; "
                             f"make one with: hri record --subject {s} --protocol gestures")
         out += found
     return out
@@ -34,7 +35,10 @@ def gesture_recordings(ws: Workspace, subjects: list[str]) -> list[Recording]:
 @app.command("build")
 def build_cmd(
     subjects: str | None = typer.Option(None, "--subjects", help="Subjects whose recordings to use, comma-separated (default: params.yaml subjects.all)."),
-    segmentation: str | None = typer.Option(None, "--segmentation", help="oracle (annotated blocks) or motion (calibrated segmentation; dataset.segmentation)."),
+    segmentation: str | None = typer.Option(None, "--segmentation", help="oracle (annotated blocks), motion (calibrated segmentation; "
+                                            "dataset.segmentation) or order (dynamic blocks labelled by --order, for unannotated recordings)."),
+    order: str | None = typer.Option(None, "--order", help="With --segmentation order: the DG labels in the order every recording "
+                                     "performs them, e.g. G1,G2,G3; recordings cut into another number of blocks are left out."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="With motion: one calibration JSON for every subject "
                                             "(default: artifacts/calibration/<dataset.calibration>.json; 'own' in params.yaml: each subject's)."),
     sg: str | None = typer.Option(None, "--sg", help="Quantities of the SG vector, in order (eq. 10-11; dataset.sg)."),
@@ -48,6 +52,7 @@ def build_cmd(
 
     Example: hri dataset build --subjects A,B,C --segmentation oracle --eta 42
     Example: hri dataset build --segmentation motion --calibration artifacts/calibration/experts.json
+    Example: hri dataset build --subjects S01,S02 --segmentation order --order G1,G2,G3,G4,G5,G6,G7,G8,G9 --dg channels --calibration artifacts/calibration/eaai.json
     """
     from cli.segmentation import calibration_path, load_calibration
     from pipeline import datasets
@@ -59,8 +64,11 @@ def build_cmd(
                                   "dg": p.pick(dg, "dataset.dg"), "eta": eta_value}, "options")
     names = subject_list(subjects, "subjects.all")
     segmentation = p.pick(segmentation, "dataset.segmentation")
-    recs = gesture_recordings(ws, names)
-    if calibration is None and segmentation == "motion" and p.get("dataset.calibration") != "own":
+    if (order is not None) != (segmentation == "order"):
+        raise UserError("--order goes with --segmentation order, and --segmentation order needs --order")
+    labels = [lb for lb in (order or "").split(",") if lb]
+    recs = gesture_recordings(ws, names, steps=segmentation != "order")
+    if calibration is None and segmentation != "oracle" and p.get("dataset.calibration") != "own":
         calibration = calibration_path(ws, p.get("dataset.calibration"))
         if not calibration.is_file():
             raise UserError(f"calibration not found: {calibration} (make it with: hri calibrate --subject "
@@ -70,11 +78,14 @@ def build_cmd(
     with progress(transient=True) as bar:
         task = bar.add_task("features", total=len(recs))
         sg_ds, dg_ds = datasets.build(recs, spec, segmentation,
-                                      lambda s: shared or load_calibration(calibration_path(ws, s)), lambda: bar.advance(task))
+                                      lambda s: shared or load_calibration(calibration_path(ws, s)), lambda: bar.advance(task), labels)
     out = ws.artifacts / "datasets"
-    for ds in (sg_ds, dg_ds):
+    for ds in (sg_ds, dg_ds) if segmentation != "order" else (dg_ds,):
         path = datasets.write(ds, out / f"{ds.kind}.parquet")
         console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features -> {path}")
+    if segmentation == "order":
+        used = len(set(dg_ds.columns["recording"]))
+        console.print(f"{used} of {len(recs)} recordings were cut into exactly {len(labels)} dynamic blocks and give samples")
 
 
 def _int(text: str) -> int:
@@ -84,8 +95,32 @@ def _int(text: str) -> int:
         raise UserError(f"--eta must be a whole number or auto, got {text!r}") from None
 
 
+@app.command("import")
+def import_cmd(
+    path: Path = typer.Argument(..., help="A published feature dataset, e.g. ../shared/datasets/uc2017-static/dataset/SG24_dataset.h5."),
+    format: str = typer.Option("uc2017", "--format", help="Its format: uc2017 (Simão et al.'s SG24 HDF5: Predictors, Target, User)."),
+    variant: str = typer.Option("all", "--variant", help="Which of its features to keep (uc2017: all, no-position, glove, glove+sincos)."),
+) -> None:
+    """Import a dataset published as feature vectors (not recordings) as artifacts/datasets/sg.parquet.
+
+    Rows keep their subject (the dataset's user), label and source file with its sha256;
+    hri train and hri eval then work on it as on a built dataset.
+
+    Example: hri dataset import ../shared/datasets/uc2017-static/dataset/SG24_dataset.h5 --variant glove
+    """
+    from pipeline import datasets, uc2017
+
+    if format != "uc2017":
+        raise UserError(f"unknown dataset format {format!r} (known: uc2017)")
+    if variant not in uc2017.VARIANTS:
+        raise UserError(f"--variant must be one of {', '.join(uc2017.VARIANTS)}, got {variant!r}")
+    ds = uc2017.features(uc2017.read_uc2017(path), variant)
+    out = datasets.write(ds, workspace().artifacts / "datasets" / f"{ds.kind}.parquet")
+    console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features of {len(set(ds.columns['subject']))} subjects -> {out}")
+
+
 @app.command("info")
-def info_cmd(path: list[Path] = typer.Argument(None, help="Dataset files (default: artifacts/datasets/sg.parquet and dg.parquet).")) -> None:
+def info_cmd(path: list[Path] = typer.Argument(None, help="Dataset files (default: artifacts/datasets/sg.parquet and dg.parquet, those there are).")) -> None:
     """Counts per subject and label, feature size and provenance of datasets.
 
     Example: hri dataset info artifacts/datasets/sg.parquet
@@ -93,7 +128,8 @@ def info_cmd(path: list[Path] = typer.Argument(None, help="Dataset files (defaul
     from pipeline import datasets
 
     ws = workspace()
-    for p in path or [ws.artifacts / "datasets" / "sg.parquet", ws.artifacts / "datasets" / "dg.parquet"]:
+    default = [p for p in (ws.artifacts / "datasets" / f"{k}.parquet" for k in ("sg", "dg")) if p.is_file()]
+    for p in path or default or [ws.artifacts / "datasets" / "sg.parquet"]:
         ds = datasets.load(p)
         counts = ds.counts()
         labels = sorted({lb for v in counts.values() for lb in v})

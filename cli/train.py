@@ -43,16 +43,20 @@ def dataset_calibration_path(ws: Workspace, ds):
     return path if path.is_file() else None
 
 
-def _datasets(ws: Workspace):
+def _datasets(ws: Workspace) -> dict:
+    """The workspace's datasets by kind: sg and dg, or the one there is (imported or order-labelled data)."""
     from pipeline import datasets
 
     folder = ws.artifacts / "datasets"
-    return datasets.load(folder / "sg.parquet"), datasets.load(folder / "dg.parquet")
+    found = {kind: datasets.load(folder / f"{kind}.parquet") for kind in ("sg", "dg") if (folder / f"{kind}.parquet").is_file()}
+    if not found:
+        raise UserError(f"no datasets in {folder} (run hri dataset build or hri dataset import)")
+    return found
 
 
 def train_cmd(
     subjects: str | None = typer.Option(None, "--subjects", help="Whose samples to train on (default: params.yaml subjects.train; the paper: A,B)."),
-    model: str = typer.Option("all", "--model", help="mlp, svm or all."),
+    model: str = typer.Option("all", "--model", help="mlp, svm, all (both), or cnn (DG datasets only)."),
     optimizer: str | None = typer.Option(None, "--optimizer", help="scg (Moller's scaled conjugate gradient, as the paper) or adam (train.optimizer)."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the initial weights, the validation split and the SVM (train.seed)."),
 ) -> None:
@@ -65,19 +69,19 @@ def train_cmd(
     """
     from pipeline.fileio import sha256_file
     from pipeline.models import store
-    from pipeline.training import METHODS, fit_head, labels, select
+    from pipeline.training import METHODS, STORABLE, fit_head, labels, select
 
     ws = workspace()
     methods = METHODS if model == "all" else (model,)
-    if any(m not in METHODS for m in methods):
-        raise UserError(f"--model must be mlp, svm or all, got {model!r}")
+    if any(m not in STORABLE for m in methods):
+        raise UserError(f"--model must be {', '.join(STORABLE)} or all, got {model!r}")
     names = subject_list(subjects, "subjects.train")
-    sg, dg = _datasets(ws)
+    found = _datasets(ws)
     params_ = train_params(optimizer, seed)
     heads = []
     with progress() as bar:
-        task = bar.add_task("train", total=2 * len(methods))
-        for kind, ds in (("sg", sg), ("dg", dg)):
+        task = bar.add_task("train", total=len(found) * len(methods))
+        for kind, ds in found.items():
             rows = select(ds, names)
             if not rows.any():
                 raise UserError(f"the {kind.upper()} dataset has no samples of {', '.join(names)}")
@@ -86,8 +90,10 @@ def train_cmd(
                 heads.append(fit_head(kind, method, ds.x[rows], labels(ds)[rows], params_, ds.meta["eta"]))
                 bar.advance(task)
     folder = ws.artifacts / "models"
-    record = {"subjects": names, "params": vars(params_), "feature_spec": sg.meta["spec"], "eta": dg.meta["eta"],
-              "datasets": {k: sha256_file(ws.artifacts / "datasets" / f"{k}.parquet") for k in ("sg", "dg")}}
+    first = next(iter(found.values()))
+    record = {"subjects": names, "params": vars(params_), "feature_spec": first.meta.get("spec"),
+              "eta": found["dg"].meta["eta"] if "dg" in found else None,
+              "datasets": {k: sha256_file(ws.artifacts / "datasets" / f"{k}.parquet") for k in found}}
     out = store.save(heads, folder, record)
     for h in heads:
         extra = f", {h.model.n_iter_} iterations" if h.method == "mlp" else ""
@@ -102,6 +108,8 @@ def eval_cmd(
     leave_subject_out: bool = typer.Option(False, "--leave-subject-out", help="For each subject, train on all others and test on it."),
     baselines: bool | None = typer.Option(None, "--baselines/--no-baselines", help="Also run RF (SG), 1-NN DTW and MiniRocket (DG) (eval.baselines)."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of every model (eval.seed)."),
+    methods: str = typer.Option("mlp,svm", "--methods", help="Heads to evaluate besides the baselines, comma-separated: "
+                                "mlp, svm (the paper's), cnn (DG only: a small 1-D convolutional net)."),
 ) -> None:
     """Table 2: SG and DG accuracy per subject for MLP and SVM, with the baselines.
 
@@ -120,20 +128,25 @@ def eval_cmd(
     from pipeline.fileio import write_atomic, write_json
     from pipeline.plots import save_figure
     from pipeline.recording.reader import read_recording
+    from pipeline.training import STORABLE
 
     ws = workspace()
-    sg, dg = _datasets(ws)
-    everyone = sorted(set(sg.columns["subject"]))
-    tested = subject_list(subjects) if subjects else everyone
-    spec = FeatureSpec.from_dict(dg.meta["spec"], "dataset metadata")
+    found = _datasets(ws)
+    chosen = [m for m in methods.split(",") if m]
+    if not chosen or any(m not in STORABLE for m in chosen):
+        raise UserError(f"--methods takes some of {', '.join(STORABLE)}, got {methods!r}")
+    tested = subject_list(subjects) if subjects else sorted({s for ds in found.values() for s in ds.columns["subject"]})
     composed = {}
-    calibrations = _dataset_calibrations(ws, sg) if sg.meta.get("mode") == "motion" else {}
-    for s in tested:
-        for path in reversed(ws.subject_recordings(s)):
-            rec = read_recording(path)
-            if any(a.kind == "composed" for a in rec.annotations):
-                composed[s] = composed_vectors(rec, spec, dg.meta["eta"], calibrations.get(s))
-                break
+    if "sg" in found and "dg" in found:
+        sg, dg = found["sg"], found["dg"]
+        spec = FeatureSpec.from_dict(dg.meta["spec"], "dataset metadata")
+        calibrations = _dataset_calibrations(ws, sg) if sg.meta.get("mode") == "motion" else {}
+        for s in tested:
+            for path in reversed(ws.subject_recordings(s)):
+                rec = read_recording(path)
+                if any(a.kind == "composed" for a in rec.annotations):
+                    composed[s] = composed_vectors(rec, spec, dg.meta["eta"], calibrations.get(s))
+                    break
     p = params()
     params_ = train_params(None, p.pick(seed, "eval.seed"))
     baselines = p.pick(baselines, "eval.baselines")
@@ -142,19 +155,19 @@ def eval_cmd(
         task = bar.add_task("eval", total=None)
         tick = lambda what: bar.update(task, description=what, advance=1)  # noqa: E731
         if leave_subject_out:
-            result = classification.leave_subject_out(sg, dg, tested, params=params_, baselines=baselines,
-                                                      composed=composed, on_progress=tick)
+            result = classification.leave_subject_out(found, tested, params=params_, baselines=baselines,
+                                                      composed=composed, on_progress=tick, methods=chosen)
         else:
-            result = classification.table2(sg, dg, train_subjects, tested, params=params_, baselines=baselines,
-                                           composed=composed, on_progress=tick)
+            result = classification.table2(found, train_subjects, tested, params=params_, baselines=baselines,
+                                           composed=composed, on_progress=tick, methods=chosen)
     reports = ws.artifacts / "reports"
     name = "eval-loso" if leave_subject_out else "eval"
     text = report.markdown(result)
     write_atomic(reports / f"{name}.md", lambda tmp: tmp.write_text(text))
     write_json(reports / f"{name}.json", result)
     write_json(reports / ("metrics-loso.json" if leave_subject_out else "metrics.json"), report.metrics_json(result))
-    for kind, methods in result["cells"].items():
-        for method, per_subject in methods.items():
+    for kind, by_method in result["cells"].items():
+        for method, per_subject in by_method.items():
             if not per_subject:
                 continue
             cells = list(per_subject.values())

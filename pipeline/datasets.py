@@ -13,6 +13,10 @@ Where each gesture's block comes from (``mode``):
   step's last 60 % (the pose is held by then); DG steps then need ``motion``.
 - ``motion`` (how the live system sees data): the calibrated segmentation's block of
   the right kind (static for SG, dynamic for DG) that overlaps the step most.
+- ``order`` (recordings without annotations that perform known gestures in a known
+  order, such as public datasets): the calibrated segmentation's dynamic blocks, at least
+  the calibration's ``min_dynamic_s`` long, labelled in order. Only recordings cut into
+  exactly as many blocks as there are labels give samples (DG only).
 
 Composed gestures with ground truth add their DG and SG as samples too (``origin`` composed).
 """
@@ -20,7 +24,7 @@ Composed gestures with ground truth add their DG and SG as samples too (``origin
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,7 +42,7 @@ from pipeline.recording.reader import Recording
 
 SCHEMA_VERSION = 1
 METADATA_KEY = b"hri.dataset"
-MODES = ("oracle", "motion")
+MODES = ("oracle", "motion", "order")
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,20 @@ def _motion_spans(rec: Recording, calibration) -> list[tuple[int, int, bool]]:
     last = len(table.stamp_ns) - 1
     return [(int(table.stamp_ns[min(a, last)]), int(table.stamp_ns[min(b, last)]), bool(d))
             for a, b, d in zip(blocks.start, blocks.stop, blocks.dynamic)]
+
+
+def ordered_blocks(rec: Recording, calibration, order: Sequence[str], repetition: int = 0) -> list[GestureBlock]:
+    """The dynamic blocks labelled by ``order`` if the segmentation cuts exactly ``len(order)``
+    of them (at least ``min_dynamic_s`` long), else none."""
+    from pipeline.segmentation.session import min_dynamic_frames, segment
+
+    table, blocks = segment(rec, calibration)
+    keep = blocks.dynamic & (blocks.stop - blocks.start >= min_dynamic_frames(calibration.params, rec.layout.rate_hz))
+    if keep.sum() != len(order):
+        return []
+    last = len(table.stamp_ns) - 1
+    return [GestureBlock("dg", label, repetition, int(table.stamp_ns[min(a, last)]), int(table.stamp_ns[min(b, last)]))
+            for label, a, b in zip(order, blocks.start[keep], blocks.stop[keep])]
 
 
 def _truth(rec: Recording) -> dict[tuple[str, str], list[tuple[int, int]]]:
@@ -171,18 +189,27 @@ class Dataset:
 
 def build(recordings: list[Recording], spec: FeatureSpec = FeatureSpec(), mode: str = "oracle",
           calibrations: Callable[[str], Any] | None = None,
-          on_progress: Callable[[], None] | None = None) -> tuple[Dataset, Dataset]:
-    """SG and DG datasets from recordings (each checked against ``spec``)."""
+          on_progress: Callable[[], None] | None = None, order: Sequence[str] = ()) -> tuple[Dataset, Dataset]:
+    """SG and DG datasets from recordings (each checked against ``spec``); with mode ``order``
+    the SG dataset is empty and ``order`` gives the DG labels."""
+    if mode == "order" and not order:
+        raise UserError("segmentation order needs the gesture labels in their order (--order)")
+    if mode == "order" and calibrations is None:
+        raise UserError("segmentation order needs a calibration (hri calibrate --blocks N)")
+    kinds = ("dg",) if mode == "order" else ("sg", "dg")
     sg_rows: list[tuple[np.ndarray, dict]] = []
     dg_rows: list[tuple[np.ndarray, dict]] = []
     layout = recordings[0].layout if recordings else None
+    takes: dict[str, int] = {}
     for rec in recordings:
-        spec.check(rec.layout)
+        spec.check(rec.layout, kinds)
         if rec.layout.to_dict() != layout.to_dict():
             raise UserError(f"{rec.path} has layout {rec.layout.name!r}, unlike {recordings[0].path} ({layout.name!r})")
         sha = sha256_file(rec.path)
-        cal = calibrations(rec.subject) if (calibrations and mode == "motion") else None
-        for b in gesture_blocks(rec, mode, cal):
+        cal = calibrations(rec.subject) if (calibrations and mode != "oracle") else None
+        takes[rec.subject] = takes.get(rec.subject, 0) + 1
+        found = ordered_blocks(rec, cal, order, takes[rec.subject]) if mode == "order" else gesture_blocks(rec, mode, cal)
+        for b in found:
             info = {"label": b.label, "subject": rec.subject, "repetition": b.repetition, "recording": str(rec.path),
                     "sha256": sha, "start_ns": b.start_ns, "stop_ns": b.stop_ns, "origin": b.origin}
             if cal is not None:
@@ -197,8 +224,10 @@ def build(recordings: list[Recording], spec: FeatureSpec = FeatureSpec(), mode: 
             on_progress()
     if layout is None:
         raise UserError("no recordings to build datasets from")
+    if mode == "order" and not dg_rows:
+        raise UserError(f"no recording was cut into exactly {len(order)} dynamic blocks; calibrate with hri calibrate --blocks {len(order)}")
     eta = auto_eta([len(f) for f, _ in dg_rows]) if spec.eta == "auto" else int(spec.eta)
-    sg_names = tuple(spec.sg_names(layout))
+    sg_names = tuple(spec.sg_names(layout)) if "sg" in kinds else ()
     dg_names = tuple(flat_names(spec.dg_names(layout), eta))
 
     def dataset(kind, rows, names, vectors):
@@ -209,6 +238,8 @@ def build(recordings: list[Recording], spec: FeatureSpec = FeatureSpec(), mode: 
         x = np.asarray(vectors, dtype=np.float64).reshape(len(rows), len(names))
         meta = {"schema_version": SCHEMA_VERSION, "kind": kind, "spec": spec.to_dict(), "mode": mode, "eta": eta,
                 "layout": layout.to_dict(), "feature_names": list(names)}
+        if mode == "order":
+            meta["order"] = list(order)
         return Dataset(kind, names, x, cols, meta)
 
     return (dataset("sg", sg_rows, sg_names, [v for v, _ in sg_rows]),

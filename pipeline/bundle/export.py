@@ -44,7 +44,8 @@ def _scaling(head: Head, dtype: type = np.float32) -> tuple[np.ndarray, np.ndarr
     return scale.astype(dtype), shift.astype(dtype)
 
 
-def _mlp_graph(head: Head) -> onnx.ModelProto:
+def _torch_graph(head: Head) -> onnx.ModelProto:
+    """A torch head (its ``model.network_``: scaled features to logits) with the scaling and a softmax."""
     import torch
 
     scale, shift = _scaling(head, np.float64)
@@ -102,11 +103,11 @@ def _svm_graph(head: Head) -> onnx.ModelProto:
 
 def head_graph(head: Head) -> onnx.ModelProto:
     """One head as ONNX: float32 ``features`` (n, d) -> float32 ``probabilities`` (n, k)."""
-    if head.method == "mlp":
-        return _mlp_graph(head)
+    if head.method in ("mlp", "cnn"):
+        return _torch_graph(head)
     if head.method == "svm":
         return _svm_graph(head)
-    raise UserError(f"{head.method} heads cannot go into a bundle (only mlp and svm)")
+    raise UserError(f"{head.method} heads cannot go into a bundle (only mlp, svm and cnn)")
 
 
 def combine(graphs: Mapping[str, onnx.ModelProto]) -> onnx.ModelProto:
@@ -142,19 +143,20 @@ def build(heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np
           info: dict[str, Any], version: str) -> tuple[bytes, dict[str, Any]]:
     """The bundle's bytes and manifest.
 
-    ``heads`` and ``held_out`` (samples, labels) are keyed by ``sg`` and ``dg``; ``info`` holds
+    ``heads`` and ``held_out`` (samples, labels) are keyed by ``sg`` and/or ``dg``; ``info`` holds
     the manifest's descriptive fields (layout, feature_spec, segmentation, training, metrics,
     producer). Refuses (UserError) when ONNX Runtime and the heads disagree on a held-out sample.
     """
     from pipeline.bundle.load import head_sessions
 
-    if set(heads) != set(mf.KINDS):
-        raise UserError(f"a bundle needs an SG and a DG head, got {', '.join(heads) or 'none'}")
-    model = combine({kind: head_graph(heads[kind]) for kind in mf.KINDS})
-    sessions = head_sessions(model, "the new bundle")  # exactly what the runtime will run
+    kinds = mf.kinds(heads)
+    if not kinds or len(kinds) != len(heads):
+        raise UserError(f"a bundle needs an SG or a DG head or both, got {', '.join(heads) or 'none'}")
+    model = combine({kind: head_graph(heads[kind]) for kind in kinds})
+    sessions = head_sessions(model, "the new bundle", kinds)  # exactly what the runtime will run
     parity, reference = {}, {}
-    head_info = {kind: _head_info(kind, heads[kind]) for kind in mf.KINDS}
-    for kind in mf.KINDS:
+    head_info = {kind: _head_info(kind, heads[kind]) for kind in kinds}
+    for kind in kinds:
         head, (x, y) = heads[kind], held_out[kind]
         x32 = np.asarray(x, dtype=np.float32)
         got = sessions[kind].run(None, {f"{kind}_features": x32})[0]
@@ -172,9 +174,9 @@ def build(heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np
     model.model_version = mf.model_version(version)
     model.producer_name = "hri"
     model.producer_version = str(info.get("producer", {}).get("hri", ""))
-    model.doc_string = (f"hri gesture bundle {version}: SG ({head_info['sg']['method']}, {len(head_info['sg']['labels'])} classes) "
-                        f"and DG ({head_info['dg']['method']}, {len(head_info['dg']['labels'])} classes) heads; "
-                        f"raw feature vectors in, class probabilities out. Manifest in metadata_props['{mf.KEY}'].")
+    model.doc_string = (f"hri gesture bundle {version}: " + " and ".join(
+        f"{k.upper()} ({h['method']}, {len(h['labels'])} classes)" for k, h in head_info.items())
+                        + f" heads; raw feature vectors in, class probabilities out. Manifest in metadata_props['{mf.KEY}'].")
     helper.set_model_props(model, {mf.KEY: mf.canonical(manifest)})
     manifest[mf.HASH_FIELD] = mf.content_hash(model)
     helper.set_model_props(model, {mf.KEY: mf.canonical(manifest)})
@@ -225,15 +227,20 @@ def held_out(datasets: Mapping[str, Any], training_subjects: list[str]) -> tuple
     return out, notes
 
 
-def manifest_info(sg: Any, dg: Any, record: Mapping[str, Any], calibration: Any | None, calibration_sha256: str | None,
+def manifest_info(datasets: Mapping[str, Any], record: Mapping[str, Any], calibration: Any | None, calibration_sha256: str | None,
                   metrics: Mapping[str, float] | None, method: str, notes: list[str]) -> dict[str, Any]:
-    """The manifest's descriptive fields: what the datasets (``sg``, ``dg``), the training record,
+    """The manifest's descriptive fields: what the datasets (by kind), the training record,
     the segmentation calibration and ``hri eval``'s metrics say about the heads."""
+    first = datasets[mf.kinds(datasets)[0]]
+    if "layout" not in first.meta:
+        raise UserError(f"the {first.kind.upper()} dataset was imported as feature vectors ({first.meta.get('source', {}).get('dataset', 'no recordings')}): "
+                        "it has no sensor layout for the live runtime, so it is for hri eval, not for bundles")
+    eta = datasets["dg"].meta["eta"] if "dg" in datasets else first.meta["spec"]["eta"]
     return {
-        "layout": sg.meta["layout"], "feature_spec": {**sg.meta["spec"], "eta": dg.meta["eta"]},
+        "layout": first.meta["layout"], "feature_spec": {**first.meta["spec"], "eta": eta},
         "segmentation": segmentation_info(calibration, calibration_sha256),
         "training": {"subjects": record["subjects"], "params": record["params"], "datasets": record["datasets"],
-                     "dataset_mode": sg.meta["mode"], "notes": notes},
+                     "dataset_mode": first.meta["mode"], "notes": notes},
         "evaluation": evaluation_info(metrics, method),
         "producer": producer_versions(),
     }

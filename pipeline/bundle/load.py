@@ -35,7 +35,7 @@ def parse(data: bytes, source: str) -> Any:
     return model
 
 
-def head_sessions(model: Any, source: str) -> dict[str, Any]:
+def head_sessions(model: Any, source: str, kinds: tuple[str, ...] = mf.KINDS) -> dict[str, Any]:
     """One onnxruntime session per head, cut out of the bundle's graph (each needs only its input)."""
     import onnxruntime as ort
     from onnx.utils import Extractor
@@ -43,7 +43,7 @@ def head_sessions(model: Any, source: str) -> dict[str, Any]:
     sessions = {}
     try:
         extractor = Extractor(model)
-        for kind in mf.KINDS:
+        for kind in kinds:
             sub = extractor.extract_model([f"{kind}_features"], [f"{kind}_probabilities"])
             sessions[kind] = ort.InferenceSession(sub.SerializeToString(), providers=["CPUExecutionProvider"])
     except Exception as exc:  # noqa: BLE001 - onnx and onnxruntime raise plain Exceptions
@@ -52,12 +52,13 @@ def head_sessions(model: Any, source: str) -> dict[str, Any]:
 
 
 class Bundle:
-    """A loaded bundle: its manifest and a classifier per head (``sg``, ``dg``)."""
+    """A loaded bundle: its manifest and a classifier per head (``sg``, ``dg``, or one of them)."""
 
     def __init__(self, model: Any, manifest: dict[str, Any], source: str):
         self.manifest = manifest
         self.source = source
-        self.sessions = head_sessions(model, source)
+        self.kinds = mf.kinds(manifest["heads"])
+        self.sessions = head_sessions(model, source, self.kinds)
         self.labels = {k: np.asarray(h["labels"]) for k, h in manifest["heads"].items()}
 
     @property
@@ -66,6 +67,8 @@ class Bundle:
 
     def predict_proba(self, kind: str, x: Any) -> np.ndarray:
         """Probabilities (n, k) for raw feature vectors (n, d) or one (d,) of head ``kind``."""
+        if kind not in self.kinds:
+            raise UserError(f"{self.source} has no {kind.upper()} head (it has {', '.join(k.upper() for k in self.kinds)})")
         x = np.asarray(x, dtype=np.float32)
         x = x[None, :] if x.ndim == 1 else x
         head = self.manifest["heads"][kind]
@@ -82,7 +85,7 @@ class Bundle:
     def verify(self) -> dict[str, float]:
         """Reproduce the manifest's reference outputs; the largest difference per head."""
         out = {}
-        for kind in mf.KINDS:
+        for kind in self.kinds:
             ref = self.manifest["reference"][kind]
             want = np.asarray(ref["probabilities"], dtype=np.float32)
             got = self.predict_proba(kind, np.asarray(ref["inputs"], dtype=np.float32))

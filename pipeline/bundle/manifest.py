@@ -107,6 +107,11 @@ def read(model: Any, source: str) -> dict[str, Any]:
         if field not in manifest:
             raise UserError(f"{source}: the manifest has no {field!r}")
     parse_version(manifest["version"])
-    if set(manifest["heads"]) != set(KINDS):
-        raise UserError(f"{source}: a bundle has the heads {', '.join(KINDS)}, this one {', '.join(manifest['heads'])}")
+    if not manifest["heads"] or not set(manifest["heads"]) <= set(KINDS):
+        raise UserError(f"{source}: a bundle has heads among {', '.join(KINDS)}, this one {', '.join(manifest['heads']) or 'none'}")
     return manifest
+
+
+def kinds(heads: Any) -> tuple[str, ...]:
+    """The head kinds present, in ``KINDS`` order."""
+    return tuple(k for k in KINDS if k in heads)

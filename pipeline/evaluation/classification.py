@@ -12,7 +12,7 @@ call on the same split, and MLP and SVM are compared sample by sample (exact McN
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -24,8 +24,8 @@ from pipeline.training import BASELINES, METHODS, Head, TrainParams, fit_head, l
 Composed = dict[str, tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]]  # subject -> (dg_x, sg_x, pairs)
 
 
-def _methods(kind: str, baselines: bool) -> tuple[str, ...]:
-    return METHODS + (BASELINES[kind] if baselines else ())
+def _methods(kind: str, methods: Sequence[str], baselines: bool) -> tuple[str, ...]:
+    return tuple(methods) + (BASELINES[kind] if baselines else ())
 
 
 def _test(head: Head, x: np.ndarray, y: np.ndarray, all_labels: list[str]) -> tuple[dict[str, Any], np.ndarray]:
@@ -54,12 +54,13 @@ def _composed(heads: dict[tuple[str, str], Head], data: tuple, method: str) -> d
     return composed_accuracy(pairs, predicted)
 
 
-def run(sg: Dataset, dg: Dataset, splits: Sequence[tuple[str, list[str] | None, str | None, str | None]],
+def run(datasets: Mapping[str, Dataset], splits: Sequence[tuple[str, list[str] | None, str | None, str | None]],
         params: TrainParams = TrainParams(), baselines: bool = True, composed: Composed | None = None,
-        on_progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Each split is (test subject, training subjects, training parity, test parity)."""
-    cells: dict[str, dict[str, dict[str, Any]]] = {"sg": {}, "dg": {}}
-    right: dict[str, dict[str, dict[str, np.ndarray]]] = {"sg": {}, "dg": {}}
+        on_progress: Callable[[str], None] | None = None, methods: Sequence[str] = METHODS) -> dict[str, Any]:
+    """``datasets`` by kind (sg, dg: either or both); each split is (test subject, training
+    subjects, training parity, test parity); ``methods`` are the heads besides the baselines."""
+    cells: dict[str, dict[str, dict[str, Any]]] = {kind: {} for kind in datasets}
+    right: dict[str, dict[str, dict[str, np.ndarray]]] = {kind: {} for kind in datasets}
     unseen: set[str] = set()
     comp: dict[str, dict[str, Any]] = {}
     cache: dict[tuple, Head] = {}
@@ -67,12 +68,12 @@ def run(sg: Dataset, dg: Dataset, splits: Sequence[tuple[str, list[str] | None, 
         if subject not in (train_subjects or ()):
             unseen.add(subject)
         heads: dict[tuple[str, str], Head] = {}
-        for kind, ds in (("sg", sg), ("dg", dg)):
+        for kind, ds in datasets.items():
             y_all = labels(ds)
             names = sorted(set(y_all))
             train = select(ds, train_subjects, train_parity)
             test = select(ds, [subject], test_parity)
-            for method in _methods(kind, baselines):
+            for method in _methods(kind, methods, baselines):
                 key = (kind, method, tuple(train_subjects or ()), train_parity)
                 if key not in cache:
                     if on_progress:
@@ -93,16 +94,19 @@ def run(sg: Dataset, dg: Dataset, splits: Sequence[tuple[str, list[str] | None, 
             "params": vars(params)}
 
 
-def table2(sg: Dataset, dg: Dataset, train: Sequence[str] = ("A", "B"), subjects: Sequence[str] | None = None,
+def _everyone(datasets: Mapping[str, Dataset]) -> list[str]:
+    return sorted({s for ds in datasets.values() for s in ds.columns.get("subject", [])})
+
+
+def table2(datasets: Mapping[str, Dataset], train: Sequence[str] = ("A", "B"), subjects: Sequence[str] | None = None,
            **kw: Any) -> dict[str, Any]:
-    everyone = sorted(set(sg.columns.get("subject", [])) | set(dg.columns.get("subject", [])))
-    subjects = list(subjects or everyone)
+    subjects = list(subjects or _everyone(datasets))
     splits = [(s, list(train), "odd", "even" if s in train else None) for s in subjects]
-    return {"mode": "table2", "train_subjects": list(train), "subjects": subjects, **run(sg, dg, splits, **kw)}
+    return {"mode": "table2", "train_subjects": list(train), "subjects": subjects, **run(datasets, splits, **kw)}
 
 
-def leave_subject_out(sg: Dataset, dg: Dataset, subjects: Sequence[str] | None = None, **kw: Any) -> dict[str, Any]:
-    everyone = sorted(set(sg.columns.get("subject", [])) | set(dg.columns.get("subject", [])))
+def leave_subject_out(datasets: Mapping[str, Dataset], subjects: Sequence[str] | None = None, **kw: Any) -> dict[str, Any]:
+    everyone = _everyone(datasets)
     subjects = list(subjects or everyone)
     splits = [(s, [o for o in everyone if o != s], None, None) for s in subjects]
-    return {"mode": "leave-subject-out", "train_subjects": "all others", "subjects": subjects, **run(sg, dg, splits, **kw)}
+    return {"mode": "leave-subject-out", "train_subjects": "all others", "subjects": subjects, **run(datasets, splits, **kw)}

@@ -98,12 +98,15 @@ class FeatureSpec:
         """The YAML form, fully spelled out; ``from_dict(to_dict())`` is the identity."""
         return {"sg": list(self.sg), "dg": self.dg, "eta": self.eta, "arms": asdict(self.arms)}
 
-    def check(self, layout: Layout) -> None:
-        """Raise a UserError naming the field and the site or quantity if ``layout`` can't provide this spec."""
-        for q in self.sg:
+    def check(self, layout: Layout, kinds: tuple[str, ...] = ("sg", "dg")) -> None:
+        """Raise a UserError naming the field and the site or quantity if ``layout`` can't provide this
+        spec's vectors of ``kinds``."""
+        for q in self.sg if "sg" in kinds else ():
             if not any(quantity_axes(s, q) for s in layout.sites):
                 needs = "an orientation (quat or euler)" if q in ORIENTATION else q
                 raise UserError(f"feature spec: field 'sg': {q} needs a site with {needs}; layout {layout.name!r} has none")
+        if "dg" not in kinds:
+            return
         if self.dg == "channels" and not dg_channels(layout):
             raise UserError(f"feature spec: field 'dg': channels needs acc or gyr channels; layout {layout.name!r} has none")
         if self.dg == "arm_vectors":
@@ -117,7 +120,7 @@ class FeatureSpec:
 
     def sg_groups(self, layout: Layout) -> tuple[tuple[str, str, tuple[str, ...]], ...]:
         """(site, quantity, axes) of the static vector in order: quantity by quantity, sites in layout order."""
-        self.check(layout)
+        self.check(layout, ("sg",))
         return tuple((s.name, q, quantity_axes(s, q)) for q in self.sg for s in layout.sites if quantity_axes(s, q))
 
     def sg_names(self, layout: Layout) -> tuple[str, ...]:
@@ -126,7 +129,7 @@ class FeatureSpec:
 
     def dg_names(self, layout: Layout) -> tuple[str, ...]:
         """Names of one dynamic frame: eq. 12's ``<site>.dir.<axis>`` of (o_a1, o_a2, o_f1, o_f2), or the channels."""
-        self.check(layout)
+        self.check(layout, ("dg",))
         if self.dg == "channels":
             return tuple(c.name for c in dg_channels(layout))
         return tuple(f"{getattr(self.arms, seg)}.dir.{a}" for seg in SEGMENTS for a in "xyz")

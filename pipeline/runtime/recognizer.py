@@ -142,6 +142,9 @@ class Recognizer:
     def __init__(self, bundle: Bundle, layout: Layout, thresholds: dict[str, float], w: int = 20, k_s: float = 3.0,
                  config: RecognizerConfig = RecognizerConfig()):
         self.bundle, self.layout, self.config = bundle, layout, config
+        if bundle.kinds != ("sg", "dg"):
+            raise UserError(f"{bundle.source} has only a {'/'.join(k.upper() for k in bundle.kinds)} head; "
+                            "the live runtime needs an SG and a DG head")
         self.spec = FeatureSpec.from_dict(bundle.manifest["feature_spec"], "bundle")
         self.eta = int(bundle.manifest["feature_spec"]["eta"])
         self._rest_spec = FeatureSpec.from_dict({**self.spec.to_dict(), "dg": "arm_vectors"}, "bundle")  # arm directions
