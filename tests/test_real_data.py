@@ -194,3 +194,29 @@ def test_the_shipped_eaai_layout_reads_the_real_files() -> None:
     still = np.linalg.norm(wrist.acc, axis=1)
     assert 0.7 * 9.81 < np.median(still) < 1.5 * 9.81  # gravity, within the parts' tolerance
     assert abs(np.nanmedian(wrist.gyr[:, [0, 2]])) < 0.2  # the datasheet zero-rate offset is taken out
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.integers(1, 40), min_size=1, max_size=8), st.integers(0, 2**31 - 1), st.booleans())
+def test_raw_site_features_fed_in_pieces_equal_one_call(cuts: list[int], seed: int, with_nan: bool) -> None:
+    """The live recognizer feeds frames in small batches: the gravity and gyro-offset filters of a
+    raw site must give what one call over the whole stream gives, NaN frames included."""
+    from pipeline.frames import ImuBatch
+    from pipeline.segmentation.features import SiteFeatures
+
+    layout = Layout.from_dict(yaml.safe_load(DEVICE))
+    rng = np.random.default_rng(seed)
+    n = sum(cuts)
+    acc, gyr = rng.normal(size=(n, 3)) + [0, 0, 9.81], np.c_[rng.normal(size=n), np.full(n, np.nan), rng.normal(size=n)]
+    if with_nan:
+        acc[rng.integers(n)] = np.nan
+    stamps = np.arange(n, dtype=np.int64) * 16_000_000
+    whole = SiteFeatures(layout, "w")(ImuBatch("w", stamps, stamps, None, gyr, acc, None))
+    live, pieces, at = SiteFeatures(layout, "w"), [], 0
+    for k in cuts:
+        part = slice(at, at + k)
+        pieces.append(live(ImuBatch("w", stamps[part], stamps[part], None, gyr[part], acc[part], None)))
+        at += k
+    for name, column in whole.items():
+        np.testing.assert_allclose(np.concatenate([p[name] for p in pieces]), column, rtol=1e-12, atol=1e-12)
+        assert np.isfinite(column[-1]) or not np.isfinite(acc[-1]).all()

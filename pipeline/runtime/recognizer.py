@@ -43,7 +43,7 @@ from pipeline.features.static import sg_vector
 from pipeline.frames import Batch, ImuBatch, UwbBatch
 from pipeline.layout import Layout
 from pipeline.recording.reader import Recording
-from pipeline.segmentation.features import feature_names, site_features
+from pipeline.segmentation.features import SiteFeatures, feature_names
 from pipeline.segmentation.motion import OnlineMotion
 
 #: A site whose readings repeat exactly this many frames in a row (200 ms at 25 Hz) is stuck.
@@ -156,6 +156,7 @@ class Recognizer:
         self.w = w
         capacity = int(2 * config.buffer_s * layout.rate_hz) + 1
         self._buffers = {s.name: _SiteBuffer(s.name, capacity) for s in layout.sites}
+        self._features = {s.name: SiteFeatures(layout, s.name) for s in layout.sites}
         self._stamps: deque[int] = deque(maxlen=w)
         self._block: _Block | None = None
         self._composed: _Composed | None = None
@@ -186,7 +187,7 @@ class Recognizer:
         for site, b in imu.items():
             rows = np.searchsorted(stamps, b.stamp_ns)
             frozen = self._frozen(b)
-            for name, column in site_features(self.layout, b).items():
+            for name, column in self._features[site](b).items():
                 values[rows, self.names.index(name)] = np.where(frozen, np.nan, column)
         out: list[Gesture] = []
         for stamp, frame in zip(stamps.tolist(), values):

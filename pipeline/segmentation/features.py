@@ -43,11 +43,31 @@ def _gravity_in_sensor(quat_wxyz: np.ndarray) -> np.ndarray:
     return G * np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
 
 
-def _lowpass(x: np.ndarray, rate_hz: float, tau_s: float) -> np.ndarray:
-    """Causal first-order low-pass along frames, started at the first frame's value."""
-    alpha = 1.0 - np.exp(-1.0 / (rate_hz * tau_s))
-    first = x[:1] if len(x) else np.zeros((1, x.shape[1]))
-    return lfilter([alpha], [1.0, alpha - 1.0], x, axis=0, zi=(1 - alpha) * first)[0]
+class _LowPass:
+    """Causal first-order low-pass along frames, started at the first frame's value; its state
+    carries from one call to the next, so a stream fed in pieces is filtered as one piece. A
+    frame with a NaN or Inf gives NaN (counted as motion) and the filter starts afresh at the
+    next finite frame, so one bad sample cannot poison the rest of the stream."""
+
+    def __init__(self, rate_hz: float, tau_s: float):
+        self.alpha = 1.0 - np.exp(-1.0 / (rate_hz * tau_s))
+        self.state: np.ndarray | None = None
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        out = np.full(x.shape, np.nan)
+        bad = np.flatnonzero(~np.isfinite(x).all(axis=1))
+        for start, stop in zip(np.r_[0, bad + 1], np.r_[bad, len(x)]):
+            if stop > start:
+                out[start:stop] = self._run(x[start:stop])
+            if stop < len(x):
+                self.state = None
+        return out
+
+    def _run(self, x: np.ndarray) -> np.ndarray:
+        if self.state is None:
+            self.state = (1 - self.alpha) * x[:1]
+        y, self.state = lfilter([self.alpha], [1.0, self.alpha - 1.0], x, axis=0, zi=self.state)
+        return y
 
 
 def feature_names(layout: Layout) -> tuple[str, ...]:
@@ -62,25 +82,35 @@ def feature_names(layout: Layout) -> tuple[str, ...]:
     return tuple(names)
 
 
-def site_features(layout: Layout, b: ImuBatch, gravity_tau_s: float = 0.5, gyro_bias_tau_s: float = 5.0) -> dict[str, np.ndarray]:
-    """The motion features of one site's frames, by feature name."""
-    site = layout.site(b.site)
-    out: dict[str, np.ndarray] = {}
-    if site.has("gyr"):
-        axes = [c.index for c in site.channels if c.quantity == "gyr"]
-        gyr = b.gyr[:, axes]
-        if b.quat is None:
-            gyr = gyr - _lowpass(gyr, layout.rate_hz, gyro_bias_tau_s)
-        out[f"{site.name}.gyr"] = np.sqrt((gyr ** 2).sum(axis=1))
-    if site.has("acc"):
-        axes = [c.index for c in site.channels if c.quantity == "acc"]
-        acc = b.acc[:, axes]
-        if b.quat is not None and len(axes) == 3:
-            gravity = _gravity_in_sensor(b.quat)
-        else:
-            gravity = _lowpass(acc, layout.rate_hz, gravity_tau_s)
-        out[f"{site.name}.acc"] = np.sqrt(((acc - gravity) ** 2).sum(axis=1))
-    return out
+class SiteFeatures:
+    """The motion features of one site's frames, by feature name, batch after batch: the
+    low-pass filters (gravity, gyro offset) keep their state between calls, so the live
+    recognizer, fed a frame at a time, computes what one call on the whole recording does."""
+
+    def __init__(self, layout: Layout, site: str, gravity_tau_s: float = 0.5, gyro_bias_tau_s: float = 5.0):
+        self.site = layout.site(site)
+        self._gyr = [c.index for c in self.site.channels if c.quantity == "gyr"]
+        self._acc = [c.index for c in self.site.channels if c.quantity == "acc"]
+        self._gravity = _LowPass(layout.rate_hz, gravity_tau_s)
+        self._bias = _LowPass(layout.rate_hz, gyro_bias_tau_s)
+
+    def __call__(self, b: ImuBatch) -> dict[str, np.ndarray]:
+        out: dict[str, np.ndarray] = {}
+        if self._gyr:
+            gyr = b.gyr[:, self._gyr]
+            if b.quat is None:
+                gyr = gyr - self._bias(gyr)
+            out[f"{self.site.name}.gyr"] = np.sqrt((gyr ** 2).sum(axis=1))
+        if self._acc:
+            acc = b.acc[:, self._acc]
+            gravity = _gravity_in_sensor(b.quat) if b.quat is not None and len(self._acc) == 3 else self._gravity(acc)
+            out[f"{self.site.name}.acc"] = np.sqrt(((acc - gravity) ** 2).sum(axis=1))
+        return out
+
+
+def site_features(layout: Layout, b: ImuBatch, gravity_tau_s: float = 0.5) -> dict[str, np.ndarray]:
+    """The motion features of one site's frames taken alone (filters started at its first frame)."""
+    return SiteFeatures(layout, b.site, gravity_tau_s)(b)
 
 
 def motion_features(rec: Recording, gravity_tau_s: float = 0.5) -> FeatureTable:
