@@ -86,6 +86,15 @@ def build_cmd(
     if segmentation == "order":
         used = len(set(dg_ds.columns["recording"]))
         console.print(f"{used} of {len(recs)} recordings were cut into exactly {len(labels)} dynamic blocks and give samples")
+        _warn_other(out, "sg")
+
+
+def _warn_other(folder: Path, kind: str) -> None:
+    """Say so when an earlier dataset of the other kind is left beside the one just written."""
+    stale = folder / f"{kind}.parquet"
+    if stale.is_file():
+        console.print(f"note: {stale} is from an earlier build; hri train, eval and export use it too "
+                      "(remove it to work on this dataset alone)")
 
 
 def _int(text: str) -> int:
@@ -117,6 +126,7 @@ def import_cmd(
     ds = uc2017.features(uc2017.read_uc2017(path), variant)
     out = datasets.write(ds, workspace().artifacts / "datasets" / f"{ds.kind}.parquet")
     console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features of {len(set(ds.columns['subject']))} subjects -> {out}")
+    _warn_other(out.parent, "dg")
 
 
 @app.command("info")

@@ -156,3 +156,11 @@ def test_import_then_leave_one_user_out_through_the_cli(tmp_path):
     assert code == 0, err
     code, _, err = run_hri("--workspace", tmp_path, "export", "--model", "svm", cwd=tmp_path, timeout=120)
     assert code != 0 and "imported as feature vectors" in err and "Traceback" not in err
+
+
+def test_import_says_when_an_earlier_dataset_of_the_other_kind_stays(tmp_path):
+    (tmp_path / "artifacts" / "datasets").mkdir(parents=True)
+    (tmp_path / "artifacts" / "datasets" / "dg.parquet").write_bytes(b"from an earlier build")
+    code, out, err = run_hri("--workspace", tmp_path, "dataset", "import", _write(tmp_path / "sg.h5"), cwd=tmp_path)
+    assert code == 0, err
+    assert "dg.parquet is from an earlier build" in " ".join(out.split())
