@@ -268,19 +268,6 @@ class GestureCNN(TorchClassifier):
             return _Member(self.channels, eta, n_out, self.filters, self.kernel, self.layers,
                            self.center, self.pool, self.dropout)
 
-    def _split(self, codes: np.ndarray, generator: torch.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Training and validation indices: ``validation`` of each class (at least one, not all)."""
-        train, val = [], []
-        for c, label in enumerate(self.classes_):
-            members = np.flatnonzero(codes == c)
-            if len(members) < 2:
-                raise UserError(f"class {label!r} has {len(members)} sample: early stopping needs at least 2 per class")
-            members = members[torch.randperm(len(members), generator=generator).numpy()]
-            n_val = min(max(1, round(self.validation * len(members))), len(members) - 1)
-            val.append(members[:n_val])
-            train.append(members[n_val:])
-        return np.sort(np.concatenate(train)), np.sort(np.concatenate(val))
-
     def _train_member(self, series: torch.Tensor, codes: np.ndarray, seed: int) -> tuple[_Member, dict, int, int]:
         generator = torch.Generator().manual_seed(seed)
         train, val = self._split(codes, generator)

@@ -78,20 +78,6 @@ class GestureMLP(TorchClassifier):
         if not 0.0 < self.validation < 1.0:
             raise UserError(f"the validation fraction must be in (0, 1), got {self.validation}")
 
-    def _split(self, codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Training and validation indices: ``validation`` of each class (at least one, not all), seeded."""
-        generator = torch.Generator().manual_seed(self.seed)
-        train, val = [], []
-        for c, label in enumerate(self.classes_):
-            members = np.flatnonzero(codes == c)
-            if len(members) < 2:
-                raise UserError(f"class {label!r} has {len(members)} sample: early stopping needs at least 2 per class")
-            members = members[torch.randperm(len(members), generator=generator).numpy()]
-            n_val = min(max(1, round(self.validation * len(members))), len(members) - 1)
-            val.append(members[:n_val])
-            train.append(members[n_val:])
-        return np.sort(np.concatenate(train)), np.sort(np.concatenate(val))
-
     def fit(self, X: Any, y: Any) -> Self:
         """Train on samples ``X`` (n, d) with labels ``y`` (n,), early-stopped on a held-out split."""
         start = time.perf_counter()
@@ -99,7 +85,7 @@ class GestureMLP(TorchClassifier):
         x = check_samples(X)
         self.classes_, codes = check_labels(y, len(x))
         self.n_features_in_ = x.shape[1]
-        train, val = self._split(codes)
+        train, val = self._split(codes, torch.Generator().manual_seed(self.seed))
         xt, yt = torch.from_numpy(x[train]), torch.from_numpy(codes[train])
         xv, yv = torch.from_numpy(x[val]), torch.from_numpy(codes[val])
         loss_fn = nn.CrossEntropyLoss()

@@ -10,6 +10,7 @@ import numpy as np
 import torch
 from sklearn.base import BaseEstimator, ClassifierMixin
 
+from pipeline.errors import UserError
 from pipeline.models.checks import check_samples
 
 
@@ -33,7 +34,22 @@ class TorchClassifier(ClassifierMixin, BaseEstimator):
     features -> logits) gives softmax probabilities, and its state is a dict of tensors and
     plain values. Subclasses fit and restore (``load_state_dict``)."""
 
-    threads: int = 1
+    threads: int  # set by the subclass constructor, like validation
+    validation: float
+
+    def _split(self, codes: np.ndarray, generator: torch.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Training and validation indices for early stopping: ``validation`` of each class (at
+        least one, never all), drawn with ``generator``."""
+        train, val = [], []
+        for c, label in enumerate(self.classes_):
+            members = np.flatnonzero(codes == c)
+            if len(members) < 2:
+                raise UserError(f"class {label!r} has {len(members)} sample: early stopping needs at least 2 per class")
+            members = members[torch.randperm(len(members), generator=generator).numpy()]
+            n_val = min(max(1, round(self.validation * len(members))), len(members) - 1)
+            val.append(members[:n_val])
+            train.append(members[n_val:])
+        return np.sort(np.concatenate(train)), np.sort(np.concatenate(val))
 
     def _fitted(self) -> torch.nn.Module:
         if not hasattr(self, "network_"):
