@@ -19,7 +19,7 @@ milliseconds) describes it in an optional ``table`` section, read by
       columns: [wrist.acc.x, wrist.acc.y, wrist.acc.z, -, time]   # file order; '-' skips one
       time_scale: 0.001                                           # seconds per time unit
 
- Quantities: acc (m/s²), gyr (rad/s), quat (w x y z),
+Quantities: acc (m/s²), gyr (rad/s), quat (w x y z),
 euler (rad, intrinsic ZYX: yaw about z, then pitch about y, then roll about x; axes x y z
 are roll, pitch, yaw) and mag (tesla).
 """

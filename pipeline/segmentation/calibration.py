@@ -13,6 +13,7 @@ from __future__ import annotations
 import random
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -50,7 +51,7 @@ class BlockError:
         if self.static.shape[1] != self.motion.shape[1]:
             raise UserError("static and motion calibration blocks have different features")
 
-    @property
+    @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         both = np.vstack([self.static, self.motion])
         return np.nanmin(both, axis=0), np.nanmax(both, axis=0)
@@ -61,15 +62,25 @@ class BlockError:
         error = (wrong_static + wrong_motion) / (len(self.static) + len(self.motion))
         return error + self.tie_break / (len(self.static) + len(self.motion)) * self._off_target(thresholds)
 
-    def _off_target(self, thresholds: np.ndarray) -> np.ndarray:
-        """Mean distance in log scale from each feature's target threshold, in [0, 1]."""
+    @cached_property
+    def _target(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Each feature's target threshold in log scale, with the floor and span of ``_log_scale``."""
         lo, hi = self.bounds
-        floor = np.maximum(lo, 1e-9)
+        floor, span = _log_scale(lo, hi)
         quiet, busy = np.nanmax(self.static, axis=0), np.nanpercentile(self.motion, 75, axis=0)
         target = np.where(busy > quiet, np.sqrt(np.maximum(quiet, 1e-9) * busy) / self.k_s, hi)
-        target = np.log(np.clip(target, floor, np.maximum(hi, floor)))
-        span = np.maximum(np.log(np.maximum(hi, floor)) - np.log(floor), 1e-9)
+        return np.log(np.clip(target, floor, np.maximum(hi, floor))), floor, span
+
+    def _off_target(self, thresholds: np.ndarray) -> np.ndarray:
+        """Mean distance in log scale from each feature's target threshold, in [0, 1]."""
+        target, floor, span = self._target
         return (np.abs(np.log(np.maximum(thresholds, floor)) - target) / span).mean(axis=1)
+
+
+def _log_scale(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The floor (a positive lower bound) and the log-scale span of threshold bounds, for the tie-breaks."""
+    floor = np.maximum(lo, 1e-9)
+    return floor, np.maximum(np.log(np.maximum(hi, floor)) - np.log(floor), 1e-9)
 
 
 def dynamic_counts(features: np.ndarray, thresholds: np.ndarray, w: int, k_s: float, min_frames: int = 0) -> np.ndarray:
@@ -96,7 +107,7 @@ class BlockCount:
     thresholds (log scale, within the bounds) and the longest window, the detector that
     merges the most while still separating the calibration gestures. A gesture with a
     pause inside it (one the calibration subjects may not make) then stays one block
-    more often; on EAAI this held-out figure rose from 81 % to 86 % (bench/real_data.py).
+    more often; on EAAI the held-out share cut right rose from 81 % to 85 % (bench/README.md).
 
     Blocks shorter than ``min_frames`` are not counted (a bump, not a gesture; the live
     recognizer also drops DGs shorter than its ``dg_min_s``). With ``w_bounds`` the window
@@ -125,7 +136,7 @@ class BlockCount:
         if self.w_bounds is not None and not 1 <= self.w_bounds[0] <= self.w_bounds[1]:
             raise UserError(f"the window range must be 1 <= low <= high frames, got {self.w_bounds}")
 
-    @property
+    @cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         both = np.vstack(self.recordings)
         lo, hi = np.nanmin(both, axis=0), np.nanpercentile(both, 99.5, axis=0)
@@ -162,8 +173,7 @@ class BlockCount:
         """0 for the lowest thresholds and longest window within the bounds, 1 for the opposite."""
         lo, hi = self.bounds
         p = genes.shape[1] - (1 if self.w_bounds else 0)
-        floor = np.maximum(lo[:p], 1e-9)
-        span = np.maximum(np.log(np.maximum(hi[:p], floor)) - np.log(floor), 1e-9)
+        floor, span = _log_scale(lo[:p], hi[:p])
         rank = ((np.log(np.maximum(genes[:, :p], floor)) - np.log(floor)) / span).mean(axis=1)
         if not self.w_bounds:
             return rank
