@@ -14,9 +14,12 @@ Where each gesture's block comes from (``mode``):
 - ``motion`` (how the live system sees data): the calibrated segmentation's block of
   the right kind (static for SG, dynamic for DG) that overlaps the step most.
 - ``order`` (recordings without annotations that perform known gestures in a known
-  order, such as public datasets): the calibrated segmentation's dynamic blocks, at least
-  the calibration's ``min_dynamic_s`` long, labelled in order. Only recordings cut into
-  exactly as many blocks as there are labels give samples (DG only).
+  order, such as public datasets): the calibrated segmentation's dynamic blocks labelled
+  in order. Only recordings cut into exactly as many blocks as there are labels give
+  samples (DG only).
+
+With a segmentation, dynamic blocks shorter than the calibration's ``min_dynamic_s`` are
+not gestures (0 for the paper's calibrations: every block counts).
 
 Composed gestures with ground truth add their DG and SG as samples too (``origin`` composed).
 """
@@ -72,27 +75,24 @@ def _best(span: tuple[int, int], candidates: list[tuple[int, int]]) -> tuple[int
 
 
 def _motion_spans(rec: Recording, calibration) -> list[tuple[int, int, bool]]:
-    """(start_ns, stop_ns, dynamic) of every block the calibrated segmentation finds."""
-    from pipeline.segmentation.session import segment
+    """(start_ns, stop_ns, dynamic) of every block the calibrated segmentation finds, less the
+    dynamic ones shorter than the calibration's ``min_dynamic_s`` (not gestures)."""
+    from pipeline.segmentation.session import min_dynamic_frames, segment
 
     table, blocks = segment(rec, calibration)
+    keep = ~blocks.dynamic | (blocks.stop - blocks.start >= min_dynamic_frames(calibration.params, rec.layout.rate_hz))
     last = len(table.stamp_ns) - 1
     return [(int(table.stamp_ns[min(a, last)]), int(table.stamp_ns[min(b, last)]), bool(d))
-            for a, b, d in zip(blocks.start, blocks.stop, blocks.dynamic)]
+            for a, b, d in zip(blocks.start[keep], blocks.stop[keep], blocks.dynamic[keep])]
 
 
 def ordered_blocks(rec: Recording, calibration, order: Sequence[str], repetition: int = 0) -> list[GestureBlock]:
     """The dynamic blocks labelled by ``order`` if the segmentation cuts exactly ``len(order)``
-    of them (at least ``min_dynamic_s`` long), else none."""
-    from pipeline.segmentation.session import min_dynamic_frames, segment
-
-    table, blocks = segment(rec, calibration)
-    keep = blocks.dynamic & (blocks.stop - blocks.start >= min_dynamic_frames(calibration.params, rec.layout.rate_hz))
-    if keep.sum() != len(order):
+    of them, else none."""
+    spans = [(a, b) for a, b, dynamic in _motion_spans(rec, calibration) if dynamic]
+    if len(spans) != len(order):
         return []
-    last = len(table.stamp_ns) - 1
-    return [GestureBlock("dg", label, repetition, int(table.stamp_ns[min(a, last)]), int(table.stamp_ns[min(b, last)]))
-            for label, a, b in zip(order, blocks.start[keep], blocks.stop[keep])]
+    return [GestureBlock("dg", label, repetition, a, b) for label, (a, b) in zip(order, spans)]
 
 
 def _truth(rec: Recording) -> dict[tuple[str, str], list[tuple[int, int]]]:
