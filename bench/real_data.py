@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -26,9 +24,12 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+
+from conftest import run_hri
 
 from pipeline.evaluation.metrics import wilson
+from pipeline.evaluation.report import timing
 from pipeline.fileio import write_atomic, write_json
 
 ORDER = [f"G{i}" for i in range(1, 10)]
@@ -40,17 +41,16 @@ NAMES = {"mlp": "MLP (paper)", "svm": "SVM (paper)", "dtw": "1-NN DTW", "miniroc
 
 
 def hri(workspace: Path, *args: str | Path) -> str:
-    """Run one hri command as a user would; its stdout. A failure ends the benchmark with its message."""
-    env = {**os.environ, "COLUMNS": "200", "NO_COLOR": "1", "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "cli.app", "--workspace", str(workspace), *map(str, args)]
+    """Run one hri command as a user would (the tests' ``run_hri``); its stdout. A failure ends
+    the benchmark with its message."""
     shown = " ".join(map(str, args))
     print(f"$ hri {shown[:160]}{' ...' if len(shown) > 160 else ''}", flush=True)
     t = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False, cwd=ROOT)
-    if proc.returncode:
-        sys.exit(f"hri {args[0]} failed: {proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else proc.returncode}")
+    code, out, err = run_hri("--workspace", workspace, *args, cwd=ROOT, timeout=None)
+    if code:
+        sys.exit(f"hri {args[0]} failed: {err.strip().splitlines()[-1] if err.strip() else code}")
     print(f"  {time.perf_counter() - t:.0f} s", flush=True)
-    return proc.stdout
+    return out
 
 
 def summary(cells: dict[str, dict]) -> dict:
@@ -58,10 +58,9 @@ def summary(cells: dict[str, dict]) -> dict:
     n = sum(c["n"] for c in cells.values())
     k = sum(round(c["accuracy"] * c["n"]) for c in cells.values())
     per = np.array([c["accuracy"] for c in cells.values()])
-    ms = sum(c["per_sample_ms"] * c["n"] for c in cells.values()) / n
+    fit_s, ms = timing(cells)
     return {"pooled": k / n, "wilson": wilson(k, n), "n": n, "subject_mean": float(per.mean()), "subject_min": float(per.min()),
-            "subject_max": float(per.max()), "subject_std": float(per.std()), "per_sample_ms": ms,
-            "fit_s": float(np.mean([c["fit_s"] for c in cells.values()]))}
+            "subject_max": float(per.max()), "subject_std": float(per.std()), "per_sample_ms": ms, "fit_s": fit_s}
 
 
 def eaai(shared: Path, ws: Path) -> dict:

@@ -55,7 +55,7 @@ def _means(by_subject: dict[str, float], train: Sequence[str]) -> dict[str, floa
     return out
 
 
-def _timing(cells: dict[str, dict[str, Any]]) -> tuple[float, float]:
+def timing(cells: dict[str, dict[str, Any]]) -> tuple[float, float]:
     """Mean fit seconds over subjects and per-sample milliseconds weighted by test-set size."""
     n = sum(c["n"] for c in cells.values())
     ms = sum(c["per_sample_ms"] * c["n"] for c in cells.values()) / n if n else 0.0
@@ -116,7 +116,7 @@ def markdown(result: dict[str, Any]) -> str:
     lines += ["## Timing", "", "| | fit [s] (mean over models) | inference [ms / sample] | test samples |", "|---|---|---|---|"]
     for head, methods in result["cells"].items():
         for method, cells in methods.items():
-            fit, ms = _timing(cells)
+            fit, ms = timing(cells)
             lines.append(f"| {row_name(head, method)} | {fit:.2f} | {ms:.3f} | {sum(c['n'] for c in cells.values())} |")
     lines.append("")
 
@@ -163,7 +163,7 @@ def metrics_json(result: dict[str, Any]) -> dict[str, float]:
         out |= {f"{key}.{k}_accuracy": v for k, v in _means({s: c["accuracy"] for s, c in cells.items()},
                                                              _train(result)).items()}
         if not key.startswith("composed."):
-            out[f"{key}.fit_s"], out[f"{key}.per_sample_ms"] = _timing(cells)
+            out[f"{key}.fit_s"], out[f"{key}.per_sample_ms"] = timing(cells)
     for head, by_subject in result.get("paired", {}).items():
         if "unseen" in by_subject:
             c = by_subject["unseen"]
