@@ -12,11 +12,11 @@ from rich.table import Table
 from cli.common import console, progress, workspace
 from pipeline.errors import UserError
 from pipeline.layout import load_layout
-from pipeline.recording import quality, tables
+from pipeline.recording import tables
+from pipeline.recording.importer import import_recording
 from pipeline.recording.reader import read_recording
 from pipeline.recording.recover import recover
 from pipeline.recording.stats import summarize
-from pipeline.recording.writer import RecordingWriter
 from pipeline.workspace import check_subject
 
 app = typer.Typer(help="List, inspect, import, export and recover recordings.", no_args_is_help=True)
@@ -141,17 +141,9 @@ def _subject(template: str, pattern: re.Pattern | None, path: Path) -> str:
 
 
 def _import_one(data: Path, lay, subject: str, annotations: Path | None, target: Path, out) -> None:
-    table = tables.read_table(data, lay)
-    for line in quality.report(quality.check_table(*table, lay)):
-        out.print(f"warning: {data.name}: {line}", markup=False, highlight=False, soft_wrap=True)
-    batch = tables.import_table(data, lay, table)
-    stamps = [b.stamp_ns for b in batch.imu]
-    ann = tables.import_annotations(annotations, int(stamps[0][0]), int(stamps[0][-1])) if annotations else ()
-    with RecordingWriter(target, lay, {"subject": subject, "protocol": "import", "source": f"table:{data.name}"}) as w:
-        w.write(batch)
-        for a in ann:
-            w.annotate(a)
-    out.print(f"imported {len(stamps[0])} frames x {len(lay.sites)} sites, {len(ann)} annotations")
+    frames, notes = import_recording(data, lay, subject, target, annotations, lambda line: out.print(
+        f"warning: {data.name}: {line}", markup=False, highlight=False, soft_wrap=True))
+    out.print(f"imported {frames} frames x {len(lay.sites)} sites, {notes} annotations")
     print(target)
 
 

@@ -1,0 +1,30 @@
+"""A table from another system into a new recording: its data report, its frames in SI, its annotations."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from pipeline.layout import Layout
+from pipeline.recording import quality, tables
+from pipeline.recording.writer import RecordingWriter
+
+
+def import_recording(data: Path, layout: Layout, subject: str, target: Path, annotations: Path | None = None,
+                     on_warning: Callable[[str], None] = lambda line: None) -> tuple[int, int]:
+    """Write ``target`` from the table ``data``; (frames, annotations) written.
+
+    Each data finding goes to ``on_warning`` first (``quality.report`` lines), so they are
+    told even when the import then refuses the table.
+    """
+    table = tables.read_table(data, layout)
+    for line in quality.report(quality.check_table(*table, layout)):
+        on_warning(line)
+    batch = tables.import_table(data, layout, table)
+    stamps = batch.imu[0].stamp_ns
+    ann = tables.import_annotations(annotations, int(stamps[0]), int(stamps[-1])) if annotations else ()
+    with RecordingWriter(target, layout, {"subject": subject, "protocol": "import", "source": f"table:{data.name}"}) as w:
+        w.write(batch)
+        for a in ann:
+            w.annotate(a)
+    return len(stamps), len(ann)
