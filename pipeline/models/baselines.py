@@ -16,7 +16,7 @@ from typing import Any, Self
 import numpy as np
 
 from pipeline.errors import UserError
-from pipeline.models.checks import check_labels, check_samples
+from pipeline.models.checks import check_frames, check_labels, check_samples
 from pipeline.models.svm import ArgmaxClassifier
 
 #: Ridge penalties searched by leave-one-out, as in MiniRocket's reference classifier.
@@ -27,8 +27,7 @@ MINIROCKET_MIN_FRAMES = 9
 
 def as_series(x: np.ndarray, channels: int) -> np.ndarray:
     """Frame-major vectors (n, eta * channels) -> C-contiguous series (n, channels, eta)."""
-    if channels < 1 or x.shape[1] % channels:
-        raise UserError(f"a DG vector of {x.shape[1]} values is not a whole number of {channels}-channel frames")
+    check_frames(x.shape[1], channels)
     return np.ascontiguousarray(x.reshape(len(x), -1, channels).transpose(0, 2, 1))
 
 

@@ -21,6 +21,13 @@ def check_samples(x: Any, n_features: int | None = None) -> np.ndarray:
     return x
 
 
+def check_frames(n_values: int, channels: int) -> int:
+    """The frames of a frame-major DG vector of ``n_values`` with ``channels`` values per frame."""
+    if channels < 1 or n_values % channels:
+        raise UserError(f"a DG vector of {n_values} values is not a whole number of {channels}-channel frames")
+    return n_values // channels
+
+
 def check_labels(y: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
     """The sorted classes of ``n`` labels (at least 2) and each label's index into them."""
     labels = np.asarray(y)

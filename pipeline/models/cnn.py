@@ -51,7 +51,7 @@ import torch
 from torch import nn
 
 from pipeline.errors import UserError
-from pipeline.models.checks import check_labels, check_samples
+from pipeline.models.checks import check_frames, check_labels, check_samples
 from pipeline.models.torchutil import TorchClassifier, torch_settings
 
 _CENTERS = ("none", "append")
@@ -254,9 +254,7 @@ class GestureCNN(TorchClassifier):
             raise UserError("the augmentation amounts must be non-negative (warp below 1)")
 
     def _eta(self, n_features: int) -> int:
-        if n_features % self.channels:
-            raise UserError(f"a DG vector of {n_features} values is not a whole number of {self.channels}-channel frames")
-        eta = n_features // self.channels
+        eta = check_frames(n_features, self.channels)
         if eta < max(2, self.pool ** (self.layers - 1)):
             raise UserError(f"the CNN needs at least {max(2, self.pool ** (self.layers - 1))} frames, got {eta}")
         return eta
