@@ -35,6 +35,7 @@ sites:
     acc: {axes: xyz, scale: 0.06, offset: -20.0}
     gyr: {axes: xz, scale: 0.01, offset: -2.8}
 """
+DEVICE_LAYOUT = Layout.from_dict(yaml.safe_load(DEVICE), "device.yaml")
 
 
 def device_csv(path: Path, seed: int, gestures: int = GESTURES) -> Path:
@@ -55,7 +56,7 @@ def device_csv(path: Path, seed: int, gestures: int = GESTURES) -> Path:
 
 
 def test_a_layout_table_section_reads_headerless_device_csv(tmp_path: Path) -> None:
-    layout = Layout.from_dict(yaml.safe_load(DEVICE), "device.yaml")
+    layout = DEVICE_LAYOUT
     assert Layout.from_dict(layout.to_dict()) == layout
     path = device_csv(tmp_path / "take.csv", 0)
     batch = tables.import_table(path, layout)
@@ -80,7 +81,7 @@ def test_bad_table_sections_name_the_field(table: dict, why: str) -> None:
 
 
 def test_a_device_csv_with_other_columns_is_refused(tmp_path: Path) -> None:
-    layout = Layout.from_dict(yaml.safe_load(DEVICE))
+    layout = DEVICE_LAYOUT
     (tmp_path / "short.csv").write_text("1,2,3\n4,5,6\n")
     with pytest.raises(UserError, match="short.csv: 3 columns, but layout 'device' describes 7"):
         tables.read_table(tmp_path / "short.csv", layout)
@@ -175,7 +176,7 @@ def test_block_count_calibration_order_labels_and_a_dg_only_cnn_bundle(device_wo
     from pipeline.runtime.recognizer import Recognizer
 
     with pytest.raises(UserError, match="the live runtime needs an SG and a DG head"):
-        Recognizer(load(ws / bundle if not Path(bundle).is_absolute() else bundle), Layout.from_dict(yaml.safe_load(DEVICE)), {})
+        Recognizer(load(ws / bundle), DEVICE_LAYOUT, {})
 
 
 def test_order_labels_need_their_option(device_workspace: Path) -> None:
@@ -204,7 +205,7 @@ def test_raw_site_features_fed_in_pieces_equal_one_call(cuts: list[int], seed: i
     from pipeline.frames import ImuBatch
     from pipeline.segmentation.features import SiteFeatures
 
-    layout = Layout.from_dict(yaml.safe_load(DEVICE))
+    layout = DEVICE_LAYOUT
     rng = np.random.default_rng(seed)
     n = sum(cuts)
     acc, gyr = rng.normal(size=(n, 3)) + [0, 0, 9.81], np.c_[rng.normal(size=n), np.full(n, np.nan), rng.normal(size=n)]
