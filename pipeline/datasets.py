@@ -123,16 +123,19 @@ def _composed_blocks(rec: Recording, spans: list[tuple[int, int, bool]] | None):
 
 
 def composed_vectors(rec: Recording, spec: FeatureSpec, eta: int,
-                     calibration=None) -> tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]:
-    """DG and SG vectors of each composed gesture (Fig. 9), with its (DG, SG) labels; blocks as
-    :func:`_composed_blocks` finds them (segmented with ``calibration`` when given)."""
+                     calibration=None) -> tuple[np.ndarray, np.ndarray, list[tuple[str, str]], np.ndarray]:
+    """DG and SG vectors of each composed gesture (Fig. 9), with its (DG, SG) labels and its
+    repetition (so a subject trained on its odd repetitions is scored on the even ones only);
+    blocks as :func:`_composed_blocks` finds them (segmented with ``calibration`` when given)."""
     spans = _motion_spans(rec, calibration) if calibration is not None else None
-    dg_x, sg_x, pairs = [], [], []
-    for dg, sg, _, d, g in _composed_blocks(rec, spans):
+    dg_x, sg_x, pairs, reps = [], [], [], []
+    for dg, sg, repetition, d, g in _composed_blocks(rec, spans):
         dg_x.append(dg_vector(rec, *d, spec, eta))
         sg_x.append(sg_vector(rec, *g, spec))
         pairs.append((dg, sg))
-    return np.asarray(dg_x).reshape(len(pairs), -1), np.asarray(sg_x).reshape(len(pairs), -1), pairs
+        reps.append(repetition)
+    n = len(pairs)
+    return np.asarray(dg_x).reshape(n, -1), np.asarray(sg_x).reshape(n, -1), pairs, np.asarray(reps, dtype=int)
 
 
 def gesture_blocks(rec: Recording, mode: str = "oracle", calibration=None) -> list[GestureBlock]:

@@ -97,13 +97,18 @@ def fit_head(kind: str, method: str, x: np.ndarray, y: np.ndarray, params: Train
 def select(ds: Dataset, subjects: list[str] | None = None, parity: str | None = None) -> np.ndarray:
     """Rows of these subjects (all if None) and repetitions (``odd``, ``even`` or all)."""
     subj = np.asarray(ds.columns.get("subject", []))
-    rep = np.asarray(ds.columns.get("repetition", []), dtype=int)
     mask = np.ones(len(ds.x), bool) if subjects is None else np.isin(subj, subjects)
-    if parity == "odd":
-        mask &= rep % 2 == 1
-    elif parity == "even":
-        mask &= rep % 2 == 0
-    return mask
+    return mask & of_parity(ds.columns.get("repetition", []), parity)
+
+
+def of_parity(repetitions, parity: str | None) -> np.ndarray:
+    """Which repetitions are ``odd``, ``even`` (the experts' training and test halves), or all (None)."""
+    rep = np.asarray(repetitions, dtype=int)
+    if parity is None:
+        return np.ones(len(rep), bool)
+    if parity not in ("odd", "even"):
+        raise ValueError(f"parity must be odd, even or None, got {parity!r}")
+    return rep % 2 == (1 if parity == "odd" else 0)
 
 
 def labels(ds: Dataset) -> np.ndarray:

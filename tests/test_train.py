@@ -51,6 +51,7 @@ def test_eval_table2_and_leave_subject_out(ws):
                 rows = select(ds, [s], "even" if s in "AB" else None)  # A, B: tested on their even repetitions only
                 assert c["n"] == rows.sum() and (s not in "AB" or rows.sum() < select(ds, [s]).sum())
     assert result["composed"]["mlp"]["C"]["n"] == 4
+    assert result["composed"]["mlp"]["A"]["n"] == 2  # the experts' composed gestures: the even (held-out) repetitions only
     metrics = json.loads((ws / "artifacts/reports/metrics.json").read_text())
     assert "sg.mlp.C.accuracy" in metrics and "dg.mlp_vs_svm.p" in metrics
     paired = result["paired"]["sg"]["unseen"]  # only C is unseen: the pooled test is C's

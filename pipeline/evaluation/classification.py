@@ -2,7 +2,8 @@
 
 ``table2`` follows the paper's protocol: train on the experts (A, B), test on every
 subject. The experts' training uses their odd repetitions and their test the even ones,
-so no sample is both; the other subjects are tested on every repetition. Early stopping
+so no sample is both, composed gestures included; the other subjects are tested on every
+repetition. Early stopping
 holds out part of the *training* samples (the paper's validation set included the test
 subjects; hri's does not). ``leave_subject_out`` trains on all other subjects for each one.
 The baselines (random forest for SGs, 1-NN DTW and MiniRocket for DGs) run in the same
@@ -19,9 +20,9 @@ import numpy as np
 
 from pipeline.datasets import Dataset
 from pipeline.evaluation.metrics import cell, composed_accuracy, mcnemar
-from pipeline.training import BASELINES, METHODS, Head, TrainParams, fit_head, labels, select
+from pipeline.training import BASELINES, METHODS, Head, TrainParams, fit_head, labels, of_parity, select
 
-Composed = dict[str, tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]]  # subject -> (dg_x, sg_x, pairs)
+Composed = dict[str, tuple[np.ndarray, np.ndarray, list[tuple[str, str]], np.ndarray]]  # subject -> (dg_x, sg_x, pairs, repetitions)
 
 
 def _methods(kind: str, methods: Sequence[str], baselines: bool) -> tuple[str, ...]:
@@ -46,11 +47,14 @@ def _paired(right: dict[str, dict[str, np.ndarray]], unseen: set[str]) -> dict[s
     return out
 
 
-def _composed(heads: dict[tuple[str, str], Head], data: tuple, method: str) -> dict[str, Any] | None:
-    dg_x, sg_x, pairs = data
+def _composed(heads: dict[tuple[str, str], Head], data: tuple, method: str, parity: str | None) -> dict[str, Any] | None:
+    """Composed-gesture accuracy of ``method``'s two heads on the repetitions of ``parity``."""
+    dg_x, sg_x, pairs, repetitions = data
+    keep = of_parity(repetitions, parity)
+    pairs = [p for p, k in zip(pairs, keep) if k]
     if not pairs or ("dg", method) not in heads or ("sg", method) not in heads:
         return None
-    predicted = list(zip(heads[("dg", method)].predict(dg_x), heads[("sg", method)].predict(sg_x)))
+    predicted = list(zip(heads[("dg", method)].predict(dg_x[keep]), heads[("sg", method)].predict(sg_x[keep])))
     return composed_accuracy(pairs, predicted)
 
 
@@ -85,7 +89,7 @@ def run(datasets: Mapping[str, Dataset], splits: Sequence[tuple[str, list[str] |
                         cache[key], ds.x[test], y_all[test], names)
         if composed and subject in composed:
             for method in METHODS:
-                acc = _composed(heads, composed[subject], method)
+                acc = _composed(heads, composed[subject], method, test_parity)
                 if acc:
                     comp.setdefault(method, {})[subject] = acc
         if on_progress:
