@@ -155,9 +155,12 @@ def test_gyro_integrates_to_the_reported_orientation_change(subject_id):
     assert checked >= 15
 
 
+def test_the_librarys_dynamic_gestures_last_47_to_62_frames_at_nominal_speed():
+    frames = [g.duration * 25 for g in load_library().dynamic.values()]
+    assert (min(frames), max(frames)) == pytest.approx((47, 62), abs=1e-9), frames
+
+
 def test_expert_dynamic_gestures_last_42_to_68_frames():
-    library = load_library()
-    assert all(42 <= g.duration * 25 <= 68 for g in library.dynamic.values())
     for subject_id in ("A", "B"):
         lengths = [len(gestures(subject_id).frames(a)) for a in gestures(subject_id).truth if a.label.startswith("DG")]
         assert len(lengths) == 20
