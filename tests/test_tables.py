@@ -31,7 +31,7 @@ LAYOUTS = {
                   "gyr": {"axes": "xz", "scale": [0.0019, 0.0021], "offset": [-2.4, -2.5]},
                   "mag": {"axes": "xyz", "scale": 1.5e-7, "offset": [0.0, 1e-6, -2e-6]}}}},
 }
-RTOL, ATOL = 1e-6, 1e-9  # float32 precision; ATOL covers angles and counts near zero
+RTOL, ATOL = 2.0**-24, 1e-9  # float32 precision: its rounding (2^-24 relative); ATOL for angles and counts near zero
 TIME_ATOL = 1e-6  # 1 us
 
 
