@@ -263,14 +263,14 @@ def test_separation_has_hysteresis_and_the_watchdog_trips_on_silence():
 
 # -- scenarios end to end -------------------------------------------------------------------
 
-def _run(ws, script_name, robot, **kw):
+def _run(ws, script_name, robot, config=DeployConfig(max_s=150), **kw):
     bundle = load_bundle(ws / "artifacts/bundles/hri-1.0.0.onnx")
     seg = bundle.manifest["segmentation"]
     script = load_script(SCENARIOS / script_name)
     source = SimSource(script.subject, seed=0)
     transcript = io.StringIO()
     runtime = Runtime(bundle, source, robot, load_tasks(), load_mapping(), seg["thresholds"], seg["w"], seg["k_s"],
-                      transcript=transcript, script=ScriptRunner(script, source.cue), config=DeployConfig(max_s=150), **kw)
+                      transcript=transcript, script=ScriptRunner(script, source.cue), config=config, **kw)
     stats = runtime.run()
     entries = [json.loads(line) for line in transcript.getvalue().splitlines()]
     return runtime, stats, entries
@@ -305,6 +305,17 @@ def test_a_scripted_worker_gets_the_screwdriver_from_the_simulated_iiwa(deploy_w
     summary = stats.summary()
     assert summary["gesture_to_command_ms"]["p99"] < 50 and summary["frames"] > 1000
     assert runtime.prtm.rejected == 0
+
+
+def test_a_simulated_session_gives_the_same_transcript_every_time(deploy_workspace):
+    """The runtime's clock is the sensor's: every transcript field, ``t`` included, is device time or
+    content (the wall-clock timings are in ``Stats``, not the transcript). The frame watchdog's
+    wall-clock check is switched off, as the README excepts it: a 200 ms stall of a loaded machine
+    on a pass without frames would trip it."""
+    config = DeployConfig(max_s=150, frame_timeout_s=float("inf"))
+    first, second = (_run(deploy_workspace, "bring-tool.yaml", open_robot("dry"), config)[2] for _ in range(2))
+    assert {"gesture", "transition", "say", "robot"} <= {e["type"] for e in first}
+    assert first == second
 
 
 def test_stop_during_the_motion_stops_the_robot_short_of_its_target(deploy_workspace):
@@ -398,7 +409,7 @@ def test_the_live_runtime_imports_nothing_from_training():
     assert proc.returncode == 0, proc.stderr
 
 
-def test_a_dropped_robot_link_is_a_safe_stop_then_a_reconnect_and_nothing_is_resent(deploy_workspace):
+def test_a_dropped_robot_link_is_a_safe_stop_then_a_reconnect_2_s_later_and_nothing_is_resent(deploy_workspace):
     bundle = load_bundle(deploy_workspace / "artifacts/bundles/hri-1.0.0.onnx")
     seg = bundle.manifest["segmentation"]
     steps = list(load_script(SCENARIOS / "bring-tool.yaml").steps[:-1]) + [parse_script({"steps": [{"wait": 8.0}]}, "s").steps[0]]
@@ -416,3 +427,7 @@ def test_a_dropped_robot_link_is_a_safe_stop_then_a_reconnect_and_nothing_is_res
     assert any(e["type"] == "say" and e["text"].startswith("Safety stop") for e in entries)
     assert received.count("doPTPinJS") == 1 and connections >= 2  # reconnected, never resent
     assert runtime.prtm.state == "idle"
+    fault = next(e["t"] for e in entries if e["type"] == "transition" and e["target"] == "safe")
+    retry = next(e["t"] for e in entries if e["type"] == "robot" and e["command"] == "reconnect")
+    # the first attempt: at the first pass 2 s (runtime clock) after the fault
+    assert 2.0 <= round(retry - fault, 3) <= 2.0 + DeployConfig().frame_s, (fault, retry)
