@@ -1,22 +1,27 @@
 """hri on two public datasets, through its own commands: EAAI inertial gestures and UC2017 static gestures.
 
-Usage: .venv/bin/python bench/real_data.py [--shared ../shared/datasets] [--out artifacts/real-data]
+Usage: .venv/bin/python bench/real_data.py [--shared ../shared/datasets] [--out artifacts/real-data] [--seeds 0,1,2]
 
-EAAI (20 subjects x 10 continuous recordings, gestures 1..9 in order, no labels):
-``hri recordings import`` with layouts/eaai.yaml, ``hri calibrate --blocks 9`` on subjects 1-5
-(the GA's block-count fitness, with the window as a gene), ``hri segment`` on everything, the
-count distribution on subjects 6-20, ``hri dataset build --segmentation order``, then
-``hri eval --leave-subject-out`` with the paper's MLP and SVM, 1-NN DTW, MiniRocket and
-hri's CNN in the same run; the CNN is trained on everyone, exported and verified as a bundle.
-UC2017 (24 static gestures, 8 users): ``hri dataset import`` and leave-one-user-out with MLP,
-SVM and a random forest. Every figure in ``artifacts/reports/real-data.{md,json}`` is measured
-in the run that writes it. Never pass/fail.
+EAAI (20 subjects x 10 continuous recordings, gestures 1..9 in order, no labels): subjects 1-10
+are the development subjects, on which every design choice is made from now on; 11-20 are the
+test. ``hri recordings import`` with layouts/eaai.yaml, ``hri calibrate --blocks 9`` on subjects
+1-5 (the GA's block-count fitness, with the window as a gene), ``hri segment`` on everything, the
+count distribution on development subjects 6-10 and test subjects 11-20, ``hri dataset build
+--segmentation order``, then ``hri eval --leave-subject-out`` once per seed with the paper's MLP
+and SVM, 1-NN DTW, MiniRocket and hri's CNN in the same run; the CNN is trained on everyone,
+exported and verified as a bundle. UC2017 (24 static gestures, 8 users): ``hri dataset import``
+and leave-one-user-out with MLP, SVM and a random forest, once per seed. Accuracies are given as
+mean +- sd over the seeds with the worst subject; timings as the median and range over the runs.
+Every figure in ``artifacts/reports/real-data.{md,json}`` is measured in the run that writes it.
+Never pass/fail.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -24,16 +29,15 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+sys.path.insert(0, str(ROOT))
 
-from conftest import run_hri
-
-from pipeline.evaluation.metrics import wilson
 from pipeline.evaluation.report import timing
 from pipeline.fileio import write_atomic, write_json
 
 ORDER = [f"G{i}" for i in range(1, 10)]
-CALIBRATION_SUBJECTS = [f"S{i:02d}" for i in range(1, 6)]
+DEVELOPMENT = [f"S{i:02d}" for i in range(1, 11)]  # design choices are made on these only
+TEST = [f"S{i:02d}" for i in range(11, 21)]
+CALIBRATION_SUBJECTS = DEVELOPMENT[:5]
 UC2017_FILE = "SG24_dataset_euler.h5"
 UC2017_VARIANT = "glove+sincos"
 NAMES = {"mlp": "MLP (paper)", "svm": "SVM (paper)", "dtw": "1-NN DTW", "minirocket": "MiniRocket", "cnn": "hri CNN",
@@ -41,29 +45,60 @@ NAMES = {"mlp": "MLP (paper)", "svm": "SVM (paper)", "dtw": "1-NN DTW", "miniroc
 
 
 def hri(workspace: Path, *args: str | Path) -> str:
-    """Run one hri command as a user would (the tests' ``run_hri``); its stdout. A failure ends
-    the benchmark with its message."""
+    """Run one hri command in a subprocess, as a user would; its stdout. A failure ends the
+    benchmark with its last line."""
     shown = " ".join(map(str, args))
     print(f"$ hri {shown[:160]}{' ...' if len(shown) > 160 else ''}", flush=True)
     t = time.perf_counter()
-    code, out, err = run_hri("--workspace", workspace, *args, cwd=ROOT, timeout=None)
-    if code:
-        sys.exit(f"hri {args[0]} failed: {err.strip().splitlines()[-1] if err.strip() else code}")
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "NO_COLOR": "1", "COLUMNS": "200"}
+    proc = subprocess.run([sys.executable, "-m", "cli.app", "--workspace", str(workspace), *map(str, args)],
+                          cwd=ROOT, env=env, capture_output=True, text=True, check=False)
+    if proc.returncode:
+        err = proc.stderr.strip()
+        sys.exit(f"hri {args[0]} failed: {err.splitlines()[-1] if err else proc.returncode}")
     print(f"  {time.perf_counter() - t:.0f} s", flush=True)
-    return out
+    return proc.stdout
 
 
-def summary(cells: dict[str, dict]) -> dict:
-    """Pooled accuracy with its Wilson interval, the per-subject spread and the per-sample cost."""
-    n = sum(c["n"] for c in cells.values())
-    k = sum(round(c["accuracy"] * c["n"]) for c in cells.values())
-    per = np.array([c["accuracy"] for c in cells.values()])
-    fit_s, ms = timing(cells)
-    return {"pooled": k / n, "wilson": wilson(k, n), "n": n, "subject_mean": float(per.mean()), "subject_min": float(per.min()),
-            "subject_max": float(per.max()), "subject_std": float(per.std()), "per_sample_ms": ms, "fit_s": fit_s}
+def _spread(values) -> dict:
+    v = np.asarray(values, float)
+    return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else 0.0, "min": float(v.min()),
+            "max": float(v.max()), "median": float(np.median(v)), "runs": v.tolist()}
 
 
-def eaai(shared: Path, ws: Path) -> dict:
+def over_seeds(runs: list[dict[str, dict]], groups: dict[str, list[str]]) -> dict:
+    """One model's leave-subject-out cells from each seed's run: pooled accuracy and each group's
+    mean per subject as mean +- sd over seeds, the worst subject (by its mean over seeds), and the
+    per-sample cost as median and range over the runs."""
+    pooled, by_group, costs = [], {g: [] for g in groups}, []
+    for cells in runs:
+        n = sum(c["n"] for c in cells.values())
+        pooled.append(sum(round(c["accuracy"] * c["n"]) for c in cells.values()) / n)
+        for g, members in groups.items():
+            by_group[g].append(np.mean([cells[s]["accuracy"] for s in members if s in cells]))
+        costs.append(timing(cells)[1])
+    per_subject = {s: _spread([cells[s]["accuracy"] for cells in runs]) for s in runs[0]}
+    worst = min(per_subject, key=lambda s: per_subject[s]["mean"])
+    return {"pooled": _spread(pooled), "groups": {g: _spread(v) for g, v in by_group.items()},
+            "worst": {"subject": worst, **per_subject[worst]}, "per_subject": per_subject,
+            "per_sample_ms": _spread(costs), "n": sum(c["n"] for c in runs[0].values()),
+            "fit_s": _spread([timing(cells)[0] for cells in runs])}
+
+
+def loso(ws: Path, kind: str, seeds: list[int], *args: str) -> list[dict]:
+    """``hri eval --leave-subject-out`` once per seed; each run's cells of ``kind`` by model."""
+    runs = []
+    for seed in seeds:
+        hri(ws, "eval", "--leave-subject-out", "--baselines", "--seed", str(seed), *args)
+        runs.append(json.loads((ws / "artifacts" / "reports" / "eval-loso.json").read_text())["cells"][kind])
+    return runs
+
+
+def models_over_seeds(runs: list[dict], groups: dict[str, list[str]]) -> dict:
+    return {m: over_seeds([r[m] for r in runs], groups) for m in runs[0]}
+
+
+def eaai(shared: Path, ws: Path, seeds: list[int]) -> dict:
     import pandas as pd
 
     files = sorted((shared / "eaai-inertial-gestures").glob("subject*_measurement*.csv"))
@@ -77,84 +112,109 @@ def eaai(shared: Path, ws: Path) -> dict:
     for table in sorted((ws / "artifacts" / "segments").glob("*/*.parquet")):
         blocks = pd.read_parquet(table)
         counts[f"{table.parent.name}/{table.stem}"] = int((blocks["kind"] == "dynamic").sum())
-    held_out = {k: v for k, v in counts.items() if k.split("/")[0] not in CALIBRATION_SUBJECTS}
-    fitted = {k: v for k, v in counts.items() if k.split("/")[0] in CALIBRATION_SUBJECTS}
-    exact = sum(v == 9 for v in held_out.values())
+    groups = {"calibration": CALIBRATION_SUBJECTS, "development": DEVELOPMENT[5:], "test": TEST}
+    segmentation = {}
+    for name, members in groups.items():
+        got = [v for k, v in counts.items() if k.split("/")[0] in members]
+        segmentation[name] = {"recordings": len(got), "exactly_9": sum(v == 9 for v in got),
+                              "fraction": sum(v == 9 for v in got) / len(got),
+                              "distribution": {str(c): got.count(c) for c in sorted(set(got))}}
     subjects = sorted({k.split("/")[0] for k in counts})
     hri(ws, "dataset", "build", "--subjects", ",".join(subjects), "--segmentation", "order", "--order", ",".join(ORDER),
         "--dg", "channels", "--eta", "42", "--calibration", cal)
-    hri(ws, "eval", "--leave-subject-out", "--baselines", "--methods", "mlp,svm,cnn")
-    result = json.loads((ws / "artifacts" / "reports" / "eval-loso.json").read_text())
-    models = {m: summary(cells) for m, cells in result["cells"]["dg"].items()}
+    runs = loso(ws, "dg", seeds, "--methods", "mlp,svm,cnn")
+    models = models_over_seeds(runs, {"development": DEVELOPMENT, "test": TEST})
+    ratios = [timing(r["minirocket"])[1] / timing(r["cnn"])[1] for r in runs]  # baseline and CNN timed in the same run
     hri(ws, "train", "--subjects", ",".join(subjects), "--model", "cnn")
     bundle = hri(ws, "export", "--model", "cnn").strip().splitlines()[-1]
     verified = hri(ws, "bundle", "verify", bundle).strip()
+    parity = json.loads(hri(ws, "bundle", "inspect", bundle, "--json"))["parity"]["dg"]
     return {
-        "recordings": len(counts), "calibration": {"subjects": CALIBRATION_SUBJECTS, "w": calibration["params"]["w"],
-                                                   "thresholds": calibration["thresholds"], "fitness": calibration["fitness"],
-                                                   "missed_on_calibration": calibration["error"]},
-        "segmentation": {"held_out": len(held_out), "exactly_9": exact, "fraction": exact / len(held_out),
-                         "distribution": {str(c): sum(v == c for v in held_out.values()) for c in sorted(set(held_out.values()))},
-                         "calibration_exactly_9": sum(v == 9 for v in fitted.values()), "calibration_recordings": len(fitted)},
+        "recordings": len(counts), "seeds": seeds,
+        "calibration": {"subjects": CALIBRATION_SUBJECTS, "w": calibration["params"]["w"],
+                        "thresholds": calibration["thresholds"], "fitness": calibration["fitness"],
+                        "missed_on_calibration": calibration["error"]},
+        "segmentation": segmentation,
         "dataset": {"samples": models["mlp"]["n"], "recordings_used": sum(v == 9 for v in counts.values())},
-        "models": models, "bundle": {"path": bundle, "verify": verified},
+        "models": models, "cnn_cost_ratio_vs_minirocket": _spread(ratios), "bundle": {"path": bundle, "verify": verified, "parity": parity},
     }
 
 
-def uc2017(shared: Path, ws: Path) -> dict:
+def uc2017(shared: Path, ws: Path, seeds: list[int]) -> dict:
     path = shared / "uc2017-static" / "dataset" / UC2017_FILE
     hri(ws, "dataset", "import", path, "--variant", UC2017_VARIANT)
-    hri(ws, "eval", "--leave-subject-out", "--baselines")
-    result = json.loads((ws / "artifacts" / "reports" / "eval-loso.json").read_text())
-    return {"file": UC2017_FILE, "variant": UC2017_VARIANT,
-            "models": {m: summary(cells) for m, cells in result["cells"]["sg"].items()},
-            "per_user": {m: {s: c["accuracy"] for s, c in cells.items()} for m, cells in result["cells"]["sg"].items()}}
+    runs = loso(ws, "sg", seeds)
+    users = sorted(runs[0]["mlp"])
+    return {"file": UC2017_FILE, "variant": UC2017_VARIANT, "seeds": seeds,
+            "models": models_over_seeds(runs, {"all": users})}
 
 
-def _row(name: str, s: dict, baseline_ms: float | None = None) -> str:
-    low, high = s["wilson"]
-    cost = f"{1e3 * s['per_sample_ms']:.1f}" + (f" ({baseline_ms / s['per_sample_ms']:.0f}x cheaper)" if baseline_ms and
-                                                   s["per_sample_ms"] < baseline_ms else "")
-    return (f"| {name} | {100 * s['pooled']:.1f} ({100 * low:.1f}–{100 * high:.1f}) | {100 * s['subject_mean']:.1f} | "
-            f"{100 * s['subject_min']:.1f}–{100 * s['subject_max']:.1f} | {cost} | {s['fit_s']:.1f} |")
+def _pct(s: dict) -> str:
+    return f"{100 * s['mean']:.1f} ± {100 * s['sd']:.1f}"
+
+
+def _us(s: dict) -> str:
+    return f"{1e3 * s['median']:,.1f} ({1e3 * s['min']:,.1f}–{1e3 * s['max']:,.1f})"
+
+
+def _table(models: dict, groups: dict[str, str], who: str) -> list[str]:
+    """Accuracy as mean ± sd over seeds per group, the worst subject, and the per-sample cost."""
+    head = ["model", "pooled %"] + list(groups.values()) + [f"worst {who} % (seeds' range)", "µs / sample, median (range)"]
+    lines = ["| " + " | ".join(head) + " |", "|---" * len(head) + "|"]
+    for m, s in models.items():
+        w = s["worst"]
+        cols = [NAMES.get(m, m), _pct(s["pooled"])] + [_pct(s["groups"][g]) for g in groups]
+        cols += [f"{w['subject']} {100 * w['mean']:.1f} ({100 * w['min']:.1f}–{100 * w['max']:.1f})", _us(s["per_sample_ms"])]
+        lines.append("| " + " | ".join(cols) + " |")
+    return lines
 
 
 def markdown(e: dict, u: dict, seconds: float) -> str:
     seg = e["segmentation"]
-    head = ("| model | LOSO accuracy % (95 % Wilson) | mean per subject | subject range | µs / sample | fit s / fold |\n"
-            "|---|---|---|---|---|---|")
-    rocket = e["models"]["minirocket"]["per_sample_ms"]
+    ratio = e["cnn_cost_ratio_vs_minirocket"]
+    seeds = ", ".join(map(str, e["seeds"]))
+
+    def cut(name: str, label: str) -> str:
+        g = seg[name]
+        return (f"{label}: {g['exactly_9']}/{g['recordings']} ({100 * g['fraction']:.1f} %); "
+                + ", ".join(f"{c} blocks: {n}" for c, n in g["distribution"].items()))
+
     lines = [
         "# hri on real data", "",
-        f"Measured by `.venv/bin/python bench/real_data.py` in {seconds / 60:.1f} min; every figure below comes from that run.", "",
+        f"Measured by `.venv/bin/python bench/real_data.py` in {seconds / 60:.1f} min; every figure below comes from that run.",
+        f"Accuracies are mean ± sd over seeds {seeds} of `hri eval --seed`; per-sample costs are the median and range over "
+        "those runs.", "",
         "## EAAI inertial gestures (wrist + finger IMU, 20 subjects x 10 recordings, gestures 1..9 in order)", "",
         ("Data: *Gesture Recognition System for Real-time Mobile Robot Control Based on Inertial Sensors and Motion "
          "Strings*, Engineering Applications of Artificial Intelligence; CC BY-NC-SA 4.0."), "",
+        ("Subjects 1–10 are the development subjects (design choices are made on them only), 11–20 the test. "
+         "The design in use (the block-count GA's tie-break, w as a gene, the gyro offset removal, the CNN) was chosen "
+         "before that split, while looking at subjects 6–20, so the test figures below were seen during its design."), "",
         f"- Imported {e['recordings']} recordings with `layouts/eaai.yaml` (`hri recordings import`).",
         (f"- Segmentation: `hri calibrate --blocks 9 --w-range 20:100` on {', '.join(e['calibration']['subjects'])} only "
          f"(GA, block-count fitness): w = {e['calibration']['w']} frames, thresholds "
-         + ", ".join(f"{k} {v:.3g}" for k, v in e["calibration"]["thresholds"].items())
-         + f"; {seg['calibration_exactly_9']}/{seg['calibration_recordings']} calibration recordings cut into 9."),
-        (f"- **Held-out subjects 6–20: {seg['exactly_9']}/{seg['held_out']} recordings "
-         f"({100 * seg['fraction']:.1f} %) segmented into exactly 9 dynamic blocks.** Count distribution: "
-         + ", ".join(f"{c} blocks: {n}" for c, n in seg["distribution"].items()) + "."),
+         + ", ".join(f"{k} {v:.3g}" for k, v in e["calibration"]["thresholds"].items()) + "."),
+        "- Recordings segmented into exactly 9 dynamic blocks, "
+        + "; ".join([cut("calibration", "calibration subjects 1–5"), cut("development", "development subjects 6–10"),
+                     f"**{cut('test', 'test subjects 11–20')}**"]) + ".",
         (f"- Dataset: the {e['dataset']['recordings_used']} recordings (all subjects) cut into exactly 9, blocks labelled "
          f"G1..G9 by order (`hri dataset build --segmentation order`), {e['dataset']['samples']} DG samples of 42 frames x 10 channels."),
-        "", "### Leave-subject-out, all models in one `hri eval` run", "", head,
-    ]
-    for m, s in e["models"].items():
-        lines.append(_row(NAMES.get(m, m), s, rocket if m != "minirocket" else None))
-    lines += ["", f"CNN bundle: `{e['bundle']['path']}`; `hri bundle verify`: {e['bundle']['verify']}", "",
-              "## UC2017 static gestures (data glove + tracker, 24 classes, 8 users)", "",
-              "Data: Simão et al., UC2017 SG24, MIT licence.", "",
-              (f"`hri dataset import {u['file']} --variant {u['variant']}` (22 glove values, sin and cos of the 3 Euler angles: "
-               "the absolute position and the raw angles differ between the users' setups), leave-one-user-out:"), "", head]
+        "", "### Leave-subject-out, all models in each `hri eval` run", "",
+        *_table(e["models"], {"development": "subjects 1–10, mean %", "test": "subjects 11–20, mean %"}, "subject"), "",
+        (f"The CNN's per-sample cost against MiniRocket's, measured in the same run: {ratio['median']:.0f}x cheaper "
+         f"(median; {ratio['min']:.0f}–{ratio['max']:.0f}x over the runs)."), "",
+        (f"CNN bundle (seed 0, trained on everyone): `{e['bundle']['path']}`; ONNX Runtime against torch at export: "
+         f"max |Δp| {e['bundle']['parity']['max_abs_diff']:.1g} on {e['bundle']['parity']['samples']} samples; "
+         f"`hri bundle verify`: {e['bundle']['verify']}"), "",
+        "## UC2017 static gestures (data glove + tracker, 24 classes, 8 users)", "",
+        "Data: Simão et al., UC2017 SG24, MIT licence.", "",
+        (f"`hri dataset import {u['file']} --variant {u['variant']}` (22 glove values, sin and cos of the 3 Euler angles: "
+         "the absolute position and the raw angles differ between the users' setups), leave-one-user-out:"), "",
+        *_table(u["models"], {"all": "mean per user %"}, "user")]
+    users = sorted(next(iter(u["models"].values()))["per_subject"])
+    lines += ["", "| per user, mean over seeds | " + " | ".join(users) + " |", ("|---" * (len(users) + 1)) + "|"]
     for m, s in u["models"].items():
-        lines.append(_row(NAMES.get(m, m), s))
-    users = sorted(next(iter(u["per_user"].values())))
-    lines += ["", "| per user | " + " | ".join(users) + " |", ("|---" * (len(users) + 1)) + "|"]
-    for m, per in u["per_user"].items():
-        lines.append(f"| {NAMES.get(m, m)} | " + " | ".join(f"{100 * per[s]:.1f}" for s in users) + " |")
+        lines.append(f"| {NAMES.get(m, m)} | " + " | ".join(f"{100 * s['per_subject'][x]['mean']:.1f}" for x in users) + " |")
     return "\n".join(lines + [""])
 
 
@@ -162,13 +222,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--shared", type=Path, default=ROOT.parent / "shared" / "datasets", help="the shared datasets folder")
     parser.add_argument("--out", type=Path, default=ROOT / "artifacts" / "real-data", help="workspaces of the two datasets")
+    parser.add_argument("--seeds", default="0,1,2", help="seeds of every trained model, comma-separated (at least 3 for a spread)")
     args = parser.parse_args()
+    seeds = [int(x) for x in args.seeds.split(",") if x]
     for folder in ("eaai-inertial-gestures", "uc2017-static"):
         if not (args.shared / folder).is_dir():
             sys.exit(f"dataset folder not found: {args.shared / folder} (pass --shared)")
     start = time.perf_counter()
-    e = eaai(args.shared, args.out / "eaai")
-    u = uc2017(args.shared, args.out / "uc2017")
+    e = eaai(args.shared, args.out / "eaai", seeds)
+    u = uc2017(args.shared, args.out / "uc2017", seeds)
     seconds = time.perf_counter() - start
     text = markdown(e, u, seconds)
     reports = ROOT / "artifacts" / "reports"
