@@ -41,10 +41,10 @@ def segments(
 
     Example: hri plot segments recordings/C/20261216T090000Z.mcap --start 20 --seconds 60
     """
-    from cli.segmentation import calibration_path, load_calibration
     from pipeline.plots import save_figure
     from pipeline.plots.segments import segments_figure
     from pipeline.segmentation.session import segment
+    from pipeline.segmentation.store import calibration_path, load_calibration
 
     ws = workspace()
     rec = read_recording(path)

@@ -2,44 +2,17 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import typer
 
-from cli.common import console, params, progress, subject_list, workspace
+from cli.common import console, frame_range, params, progress, subject_list, workspace
 from pipeline.errors import UserError
-from pipeline.fileio import write_atomic, write_json
-from pipeline.recording.reader import Recording, read_recording
-from pipeline.segmentation.session import Calibration, MotionParams, block_table, calibrate, calibrate_by_count, segment
-from pipeline.workspace import Workspace, check_subject
-
-
-def _with_kinds(ws: Workspace, subject: str, kinds: set[str]) -> Recording:
-    """The subject's newest intact recording that has steps of all ``kinds``."""
-    for path in reversed(ws.subject_recordings(subject)):
-        try:
-            rec = read_recording(path)
-        except UserError:
-            continue
-        if kinds <= {a.kind for a in rec.annotations}:
-            return rec
-    raise UserError(f"subject {subject} has no recording with {' and '.join(sorted(kinds))} steps under {ws.recordings}; "
-                    f"make one with: hri record --subject {subject} --protocol segmentation")
-
-
-def calibration_path(ws: Workspace, subject: str) -> Path:
-    return ws.artifacts / "calibration" / f"{subject}.json"
-
-
-def load_calibration(path: Path) -> Calibration:
-    if not path.is_file():
-        raise UserError(f"calibration not found: {path} (run hri calibrate first)")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError:
-        raise UserError(f"{path}: not valid JSON (a damaged calibration? run hri calibrate again)") from None
-    return Calibration.from_json(data, str(path))
+from pipeline.recording.reader import read_recording
+from pipeline.recording.select import newest_with
+from pipeline.segmentation.session import MotionParams, calibrate, calibrate_by_count, segment
+from pipeline.segmentation.store import calibration_path, load_calibration, save_calibration, write_segments
+from pipeline.workspace import check_subject
 
 
 def calibrate_cmd(
@@ -90,17 +63,15 @@ def calibrate_cmd(
         if not recs:
             raise UserError(f"no recordings of {', '.join(owners)} under {ws.recordings}")
     else:
-        recs = [_with_kinds(ws, s, {"calibration-static", "calibration-motion"}) for s in owners]
+        recs = [newest_with(ws, s, {"calibration-static", "calibration-motion"}) for s in owners]
     motion = MotionParams(p.pick(w, "segmentation.w"), p.pick(k_s, "segmentation.k_s"), p.pick(population, "segmentation.ga.population"),
                           p.pick(mutation, "segmentation.ga.mutation"), p.pick(generations, "segmentation.ga.generations"),
                           p.pick(seed, "segmentation.ga.seed"), min_dynamic_s=min_dynamic_s)
     if blocks is None:
         cal = calibrate(recs, subject, motion)
     else:
-        cal = calibrate_by_count(recs, subject, blocks, motion, _range(w_range) if w_range else None)
-    out = write_json(calibration_path(ws, subject), cal.to_json())
-    write_json(out.with_suffix(".convergence.json"),  # DVC plot data: best fitness per generation
-               [{"generation": i, "error": e} for i, e in enumerate(cal.history)])
+        cal = calibrate_by_count(recs, subject, blocks, motion, frame_range(w_range, "--w-range") if w_range else None)
+    out = save_calibration(ws, cal)
     what = "calibration error" if blocks is None else f"recordings not cut into {blocks} blocks"
     console.print(f"subject {subject}: {len(cal.features)} features, {what} {100 * cal.error:.1f} % after "
                   f"{motion.generations} generations (best fitness at first {100 * cal.history[0]:.1f} %), w = {cal.params.w}")
@@ -114,14 +85,6 @@ def calibrate_cmd(
     print(out)
 
 
-def _range(text: str) -> tuple[int, int]:
-    try:
-        low, high = (int(v) for v in text.split(":"))
-    except ValueError:
-        raise UserError(f"--w-range takes LOW:HIGH in whole frames, e.g. 20:100; got {text!r}") from None
-    return low, high
-
-
 def segment_cmd(
     recordings: list[Path] = typer.Argument(None, help="Recordings (default: every recording in the workspace)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Calibration JSON (default: the recording subject's)."),
@@ -133,8 +96,6 @@ def segment_cmd(
 
     Example: hri segment recordings/C/20261216T090000Z.mcap --calibration artifacts/calibration/A.json
     """
-    import pandas as pd
-
     ws = workspace()
     paths = recordings or ws.all_recordings()
     if not paths:
@@ -146,9 +107,7 @@ def segment_cmd(
             rec = read_recording(path)
             cal = fixed or load_calibration(calibration_path(ws, rec.subject))
             table, blocks = segment(rec, cal)
-            out = ws.artifacts / "segments" / rec.subject / f"{path.stem}.parquet"
-            frame = pd.DataFrame(block_table(rec, table, blocks))
-            write_atomic(out, lambda tmp: frame.to_parquet(tmp, index=False))
+            out = write_segments(ws, rec, table, blocks)
             bar.console.print(f"{path}: {int(blocks.dynamic.sum())} dynamic, {int((~blocks.dynamic).sum())} static blocks -> {out}")
             bar.advance(task)
 
@@ -169,13 +128,12 @@ def eval_segmentation(
 
     Example: hri eval segmentation --subjects A,B,C,D,E,F,G --experts A,B
     """
-    from pipeline.plots import save_figure
-    from pipeline.segmentation.evaluation import markdown, steps, sweep_figure, table1
+    from pipeline.segmentation.evaluation import steps, table1, write_reports
 
     ws, p = workspace(), params()
     names = subject_list(subjects, "subjects.all")
     experts_list = subject_list(experts, "subjects.experts")
-    sessions = {s: _with_kinds(ws, s, {"calibration-static", "calibration-motion", "composed"}) for s in names}
+    sessions = {s: newest_with(ws, s, {"calibration-static", "calibration-motion", "composed"}) for s in names}
     motion = MotionParams(w=p.pick(w, "segmentation.w"), k_s=p.pick(k_s, "segmentation.k_s"),
                           population=p.get("segmentation.ga.population"), mutation=p.get("segmentation.ga.mutation"),
                           generations=p.get("segmentation.ga.generations"), seed=p.pick(seed, "segmentation.ga.seed"))
@@ -184,15 +142,6 @@ def eval_segmentation(
         result = table1(sessions, experts_list, motion, tolerance=p.pick(tolerance, "segmentation.tolerance"),
                         on_progress=lambda: bar.advance(task))
     result["recordings"] = {s: str(r.path) for s, r in sessions.items()}
-    reports = ws.artifacts / "reports"
-    text = markdown(result)
-    write_atomic(reports / "segmentation.md", lambda tmp: tmp.write_text(text))
-    write_json(reports / "segmentation.json", result)
-    write_json(reports / "segmentation-metrics.json", {  # flat, for dvc metrics
-        f"{mode}.{method}.{subject}": cell["error"]
-        for mode, methods in result["modes"].items() for method, cells in methods.items() for subject, cell in cells.items()
-    } | {f"sweep.w{w}": s["mean"] for w, s in result["sweep"].items()} | {"best_w": int(result["best_w"])})
-    write_json(reports / "segmentation-sweep.json", [{"w": int(w), "error": s["mean"]} for w, s in result["sweep"].items()])
-    save_figure(sweep_figure(result), reports / "segmentation-sweep.png")
+    text, md = write_reports(result, ws.artifacts / "reports")
     print(text)
-    print(reports / "segmentation.md")
+    print(md)

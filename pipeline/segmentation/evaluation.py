@@ -10,10 +10,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pipeline.fileio import write_atomic, write_json
 from pipeline.recording.reader import Recording
 from pipeline.segmentation import metrics as M
 from pipeline.segmentation.blocks import blocks_from_motion
@@ -139,3 +141,20 @@ def sweep_figure(result: dict[str, Any]):
     ax.legend(fontsize=7, ncol=4)
     fig.tight_layout()
     return fig
+
+
+def write_reports(result: dict[str, Any], folder: Path) -> tuple[str, Path]:
+    """``segmentation.{md,json}``, flat ``segmentation-metrics.json`` (DVC metrics) and the sweep
+    as ``segmentation-sweep.{json,png}`` under ``folder``; the Markdown's text and path."""
+    from pipeline.plots import save_figure
+
+    text = markdown(result)
+    md = write_atomic(folder / "segmentation.md", lambda tmp: tmp.write_text(text))
+    write_json(folder / "segmentation.json", result)
+    write_json(folder / "segmentation-metrics.json", {
+        f"{mode}.{method}.{subject}": cell["error"]
+        for mode, methods in result["modes"].items() for method, cells in methods.items() for subject, cell in cells.items()
+    } | {f"sweep.w{w}": s["mean"] for w, s in result["sweep"].items()} | {"best_w": int(result["best_w"])})
+    write_json(folder / "segmentation-sweep.json", [{"w": int(w), "error": s["mean"]} for w, s in result["sweep"].items()])
+    save_figure(sweep_figure(result), folder / "segmentation-sweep.png")
+    return text, md

@@ -1,0 +1,51 @@
+"""Segmentation artifacts in a workspace: each subject's calibration and each recording's block table.
+
+A calibration lives at ``artifacts/calibration/<subject>.json`` (with its GA convergence
+beside it as ``<subject>.convergence.json``, DVC plot data); ``hri segment`` writes one
+Parquet block table per recording under ``artifacts/segments/<subject>/``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pipeline.errors import UserError
+from pipeline.fileio import write_atomic, write_json
+from pipeline.recording.reader import Recording
+from pipeline.segmentation.blocks import Blocks
+from pipeline.segmentation.features import FeatureTable
+from pipeline.segmentation.session import Calibration, block_table
+from pipeline.workspace import Workspace
+
+
+def calibration_path(ws: Workspace, subject: str) -> Path:
+    return ws.artifacts / "calibration" / f"{subject}.json"
+
+
+def load_calibration(path: Path) -> Calibration:
+    """A calibration file; one-line errors when it is missing or damaged."""
+    if not path.is_file():
+        raise UserError(f"calibration not found: {path} (run hri calibrate first)")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        raise UserError(f"{path}: not valid JSON (a damaged calibration? run hri calibrate again)") from None
+    return Calibration.from_json(data, str(path))
+
+
+def save_calibration(ws: Workspace, cal: Calibration) -> Path:
+    """Write the calibration of ``cal.subject`` and its convergence (best fitness per generation)."""
+    out = write_json(calibration_path(ws, cal.subject), cal.to_json())
+    write_json(out.with_suffix(".convergence.json"), [{"generation": i, "error": e} for i, e in enumerate(cal.history)])
+    return out
+
+
+def write_segments(ws: Workspace, rec: Recording, table: FeatureTable, blocks: Blocks) -> Path:
+    """The recording's block table as ``artifacts/segments/<subject>/<recording>.parquet``."""
+    import pandas as pd
+
+    out = ws.artifacts / "segments" / rec.subject / f"{rec.path.stem}.parquet"
+    frame = pd.DataFrame(block_table(rec, table, blocks))
+    write_atomic(out, lambda tmp: frame.to_parquet(tmp, index=False))
+    return out
