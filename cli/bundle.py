@@ -33,11 +33,11 @@ def export_cmd(
 
     Example: hri export --model mlp --version 1.0.0
     """
-    from cli.segmentation import load_calibration
-    from cli.train import _datasets, dataset_calibration_path
+    from pipeline.artifacts import dataset_calibration_path, dataset_path, workspace_datasets
     from pipeline.bundle import export
     from pipeline.fileio import sha256_file
     from pipeline.models import store
+    from pipeline.segmentation.store import load_calibration
     from pipeline.training import STORABLE
 
     ws = workspace()
@@ -45,16 +45,16 @@ def export_cmd(
     if model not in STORABLE:
         raise UserError(f"--model must be one of {', '.join(STORABLE)}, got {model!r}")
     heads, record = store.load(models or ws.artifacts / "models")
-    found = _datasets(ws)
+    found = workspace_datasets(ws)
     missing = [k for k in found if (k, model) not in heads]
     if missing:
         raise UserError(f"no trained {model} head for {', '.join(m.upper() for m in missing)} (run hri train --model {model})")
     for kind in found:
-        now = sha256_file(ws.artifacts / "datasets" / f"{kind}.parquet")
+        now = sha256_file(dataset_path(ws, kind))
         if record.get("datasets", {}).get(kind) != now:
             raise UserError(f"artifacts/datasets/{kind}.parquet changed since the models were trained; run hri train again")
     held_out, notes = export.held_out(found, record["subjects"])
-    calibration = calibration or dataset_calibration_path(ws, next(iter(found.values())))
+    calibration = calibration or dataset_calibration_path(ws, next(iter(found.values())), params().get("dataset.calibration"))
     cal = load_calibration(calibration) if calibration else None
     metrics_path = ws.artifacts / "reports" / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None

@@ -7,29 +7,12 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.common import console, params, progress, subject_list, workspace
+from cli.common import console, params, progress, subject_list, whole_or_auto, workspace
+from pipeline.artifacts import KINDS, dataset_path
 from pipeline.errors import UserError
-from pipeline.recording.reader import Recording, read_recording
-from pipeline.workspace import Workspace, check_subject
+from pipeline.workspace import Workspace
 
 app = typer.Typer(help="Build and inspect the classifier datasets.", no_args_is_help=True)
-
-
-def gesture_recordings(ws: Workspace, subjects: list[str], steps: bool = True) -> list[Recording]:
-    """Every intact recording of these subjects, oldest first: those with SG or DG steps, or all."""
-    out = []
-    for s in subjects:
-        found = []
-        for path in ws.subject_recordings(check_subject(s)):
-            rec = read_recording(path)
-            if not steps or any(a.kind in ("sg", "dg") for a in rec.annotations):
-                found.append(rec)
-        if not found:
-            what = "gesture steps" if steps else "recordings"
-            raise UserError(f"subject {s} has no {what} under {ws.recordings}; "
-                            f"make one with: hri record --subject {s} --protocol gestures")
-        out += found
-    return out
 
 
 @app.command("build")
@@ -54,12 +37,13 @@ def build_cmd(
     Example: hri dataset build --segmentation motion --calibration artifacts/calibration/experts.json
     Example: hri dataset build --subjects S01,S02 --segmentation order --order G1,G2,G3,G4,G5,G6,G7,G8,G9 --dg channels --calibration artifacts/calibration/eaai.json
     """
-    from cli.segmentation import calibration_path, load_calibration
     from pipeline import datasets
+    from pipeline.artifacts import build_calibrations
     from pipeline.features.spec import FeatureSpec
+    from pipeline.recording.select import gesture_recordings
 
     ws, p = workspace(), params()
-    eta_value = p.get("dataset.eta") if eta is None else (eta if eta == "auto" else _int(eta))
+    eta_value = p.get("dataset.eta") if eta is None else whole_or_auto(eta, "--eta")
     spec = FeatureSpec.from_dict({"sg": [q for q in sg.split(",") if q] if sg else p.get("dataset.sg"),
                                   "dg": p.pick(dg, "dataset.dg"), "eta": eta_value}, "options")
     names = subject_list(subjects, "subjects.all")
@@ -68,40 +52,25 @@ def build_cmd(
         raise UserError("--order goes with --segmentation order, and --segmentation order needs --order")
     labels = [lb for lb in (order or "").split(",") if lb]
     recs = gesture_recordings(ws, names, steps=segmentation != "order")
-    if calibration is None and segmentation != "oracle" and p.get("dataset.calibration") != "own":
-        calibration = calibration_path(ws, p.get("dataset.calibration"))
-        if not calibration.is_file():
-            raise UserError(f"calibration not found: {calibration} (make it with: hri calibrate --subject "
-                            f"{p.get('dataset.calibration')} --from {','.join(p.get('subjects.experts'))}; "
-                            "or build with --segmentation oracle)")
-    shared = load_calibration(calibration) if calibration else None
+    calibration_of = build_calibrations(ws, segmentation, calibration, p.get("dataset.calibration"), p.get("subjects.experts"))
     with progress(transient=True) as bar:
         task = bar.add_task("features", total=len(recs))
-        sg_ds, dg_ds = datasets.build(recs, spec, segmentation,
-                                      lambda s: shared or load_calibration(calibration_path(ws, s)), lambda: bar.advance(task), labels)
-    out = ws.artifacts / "datasets"
+        sg_ds, dg_ds = datasets.build(recs, spec, segmentation, calibration_of, lambda: bar.advance(task), labels)
     for ds in (sg_ds, dg_ds) if segmentation != "order" else (dg_ds,):
-        path = datasets.write(ds, out / f"{ds.kind}.parquet")
+        path = datasets.write(ds, dataset_path(ws, ds.kind))
         console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features -> {path}")
     if segmentation == "order":
         used = len(set(dg_ds.columns["recording"]))
         console.print(f"{used} of {len(recs)} recordings were cut into exactly {len(labels)} dynamic blocks and give samples")
-        _warn_other(out, "sg")
+        _warn_other(ws, "sg")
 
 
-def _warn_other(folder: Path, kind: str) -> None:
+def _warn_other(ws: Workspace, kind: str) -> None:
     """Say so when an earlier dataset of the other kind is left beside the one just written."""
-    stale = folder / f"{kind}.parquet"
+    stale = dataset_path(ws, kind)
     if stale.is_file():
         console.print(f"note: {stale} is from an earlier build; hri train, eval and export use it too "
                       "(remove it to work on this dataset alone)")
-
-
-def _int(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise UserError(f"--eta must be a whole number or auto, got {text!r}") from None
 
 
 @app.command("import")
@@ -123,10 +92,11 @@ def import_cmd(
         raise UserError(f"unknown dataset format {format!r} (known: uc2017)")
     if variant not in uc2017.VARIANTS:
         raise UserError(f"--variant must be one of {', '.join(uc2017.VARIANTS)}, got {variant!r}")
+    ws = workspace()
     ds = uc2017.features(uc2017.read_uc2017(path), variant)
-    out = datasets.write(ds, workspace().artifacts / "datasets" / f"{ds.kind}.parquet")
+    out = datasets.write(ds, dataset_path(ws, ds.kind))
     console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features of {len(set(ds.columns['subject']))} subjects -> {out}")
-    _warn_other(out.parent, "dg")
+    _warn_other(ws, "dg")
 
 
 @app.command("info")
@@ -138,8 +108,8 @@ def info_cmd(path: list[Path] = typer.Argument(None, help="Dataset files (defaul
     from pipeline import datasets
 
     ws = workspace()
-    default = [p for p in (ws.artifacts / "datasets" / f"{k}.parquet" for k in ("sg", "dg")) if p.is_file()]
-    for p in path or default or [ws.artifacts / "datasets" / "sg.parquet"]:
+    default = [p for p in (dataset_path(ws, k) for k in KINDS) if p.is_file()]
+    for p in path or default or [dataset_path(ws, "sg")]:
         ds = datasets.load(p)
         counts = ds.counts()
         labels = sorted({lb for v in counts.values() for lb in v})

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import numpy as np
 import typer
 
 from cli.common import console, params, progress, subject_list, workspace
 from pipeline.errors import UserError
-from pipeline.workspace import Workspace
 
 
 def train_params(optimizer: str | None, seed: int | None):
@@ -19,39 +17,6 @@ def train_params(optimizer: str | None, seed: int | None):
     return TrainParams(sg_hidden=hidden(p.get("train.sg.hidden")), dg_hidden=hidden(p.get("train.dg.hidden")),
                        optimizer=p.pick(optimizer, "train.optimizer"), patience=p.get("train.patience"),
                        validation=p.get("train.validation"), max_iter=p.get("train.max_iter"), seed=p.pick(seed, "train.seed"))
-
-
-def _calibration_names(ds) -> dict[str, str]:
-    """Whose calibration segmented each subject's rows (the dataset's ``calibration`` column)."""
-    return dict(zip(ds.columns.get("subject", []), ds.columns.get("calibration", [])))
-
-
-def _dataset_calibrations(ws: Workspace, ds) -> dict:
-    """Each subject's calibration the dataset was segmented with."""
-    from cli.segmentation import calibration_path, load_calibration
-
-    return {s: load_calibration(calibration_path(ws, name)) for s, name in _calibration_names(ds).items()}
-
-
-def dataset_calibration_path(ws: Workspace, ds):
-    """The calibration the dataset was segmented with (the first name, if several), else
-    params.yaml's dataset.calibration; None if that file does not exist."""
-    from cli.segmentation import calibration_path
-
-    names = sorted(set(_calibration_names(ds).values())) or [params().get("dataset.calibration")]
-    path = calibration_path(ws, names[0])
-    return path if path.is_file() else None
-
-
-def _datasets(ws: Workspace) -> dict:
-    """The workspace's datasets by kind: sg and dg, or the one there is (imported or order-labelled data)."""
-    from pipeline import datasets
-
-    folder = ws.artifacts / "datasets"
-    found = {kind: datasets.load(folder / f"{kind}.parquet") for kind in ("sg", "dg") if (folder / f"{kind}.parquet").is_file()}
-    if not found:
-        raise UserError(f"no datasets in {folder} (run hri dataset build or hri dataset import)")
-    return found
 
 
 def train_cmd(
@@ -67,6 +32,7 @@ def train_cmd(
 
     Example: hri train --subjects A,B --model all --seed 0
     """
+    from pipeline.artifacts import dataset_path, workspace_datasets
     from pipeline.fileio import sha256_file
     from pipeline.models import store
     from pipeline.training import METHODS, STORABLE, fit_head, labels, select
@@ -76,7 +42,7 @@ def train_cmd(
     if any(m not in STORABLE for m in methods):
         raise UserError(f"--model must be {', '.join(STORABLE)} or all, got {model!r}")
     names = subject_list(subjects, "subjects.train")
-    found = _datasets(ws)
+    found = workspace_datasets(ws)
     params_ = train_params(optimizer, seed)
     heads = []
     with progress() as bar:
@@ -93,7 +59,7 @@ def train_cmd(
     first = next(iter(found.values()))
     record = {"subjects": names, "params": vars(params_), "feature_spec": first.meta.get("spec"),
               "eta": found["dg"].meta["eta"] if "dg" in found else None,
-              "datasets": {k: sha256_file(ws.artifacts / "datasets" / f"{k}.parquet") for k in found}}
+              "datasets": {k: sha256_file(dataset_path(ws, k)) for k in found}}
     out = store.save(heads, folder, record)
     for h in heads:
         extra = f", {h.model.n_iter_} iterations" if h.method == "mlp" else ""
@@ -122,31 +88,18 @@ def eval_cmd(
     """
     if ctx.invoked_subcommand is not None:
         return
-    from pipeline.datasets import composed_vectors
-    from pipeline.evaluation import classification, report
-    from pipeline.features.spec import FeatureSpec
-    from pipeline.fileio import write_atomic, write_json
-    from pipeline.plots import save_figure
-    from pipeline.recording.reader import read_recording
+    from pipeline.artifacts import composed_samples, workspace_datasets
+    from pipeline.evaluation import classification
+    from pipeline.evaluation.outputs import write_reports
     from pipeline.training import STORABLE
 
     ws = workspace()
-    found = _datasets(ws)
+    found = workspace_datasets(ws)
     chosen = [m for m in methods.split(",") if m]
     if not chosen or any(m not in STORABLE for m in chosen):
         raise UserError(f"--methods takes some of {', '.join(STORABLE)}, got {methods!r}")
     tested = subject_list(subjects) if subjects else sorted({s for ds in found.values() for s in ds.columns["subject"]})
-    composed = {}
-    if "sg" in found and "dg" in found:
-        sg, dg = found["sg"], found["dg"]
-        spec = FeatureSpec.from_dict(dg.meta["spec"], "dataset metadata")
-        calibrations = _dataset_calibrations(ws, sg) if sg.meta.get("mode") == "motion" else {}
-        for s in tested:
-            for path in reversed(ws.subject_recordings(s)):
-                rec = read_recording(path)
-                if any(a.kind == "composed" for a in rec.annotations):
-                    composed[s] = composed_vectors(rec, spec, dg.meta["eta"], calibrations.get(s))
-                    break
+    composed = composed_samples(ws, found, tested)
     p = params()
     params_ = train_params(None, p.pick(seed, "eval.seed"))
     baselines = p.pick(baselines, "eval.baselines")
@@ -160,21 +113,6 @@ def eval_cmd(
         else:
             result = classification.table2(found, train_subjects, tested, params=params_, baselines=baselines,
                                            composed=composed, on_progress=tick, methods=chosen)
-    reports = ws.artifacts / "reports"
-    name = "eval-loso" if leave_subject_out else "eval"
-    text = report.markdown(result)
-    write_atomic(reports / f"{name}.md", lambda tmp: tmp.write_text(text))
-    write_json(reports / f"{name}.json", result)
-    write_json(reports / ("metrics-loso.json" if leave_subject_out else "metrics.json"), report.metrics_json(result))
-    for kind, by_method in result["cells"].items():
-        for method, per_subject in by_method.items():
-            if not per_subject:
-                continue
-            cells = list(per_subject.values())
-            panels = {s: c["confusion"] for s, c in per_subject.items()}
-            panels["all"] = np.sum(list(panels.values()), axis=0)  # every cell uses the dataset's sorted labels
-            stem = reports / "confusion" / f"{name}-{kind}-{method}"
-            write_json(f"{stem}.json", [r for c in cells for r in report.confusion_records_from_matrix(c["confusion"], c["labels"])])
-            save_figure(report.confusion_figure(panels, cells[0]["labels"], f"{report.row_name(kind, method)} per tested subject"), f"{stem}.png")
+    text, md = write_reports(result, ws.artifacts / "reports", leave_subject_out)
     print(text)
-    print(reports / f"{name}.md")
+    print(md)
