@@ -28,7 +28,7 @@ import numpy as np
 from pipeline.bundle.load import newest
 from pipeline.runtime import load_bundle
 from pipeline.runtime.deploy import DeployConfig, Runtime
-from pipeline.runtime.robots.base import open_robot
+from pipeline.runtime.robots import open_robot
 from pipeline.runtime.script import ScriptRunner, load_script
 from pipeline.runtime.tasks import load_mapping, load_tasks
 from pipeline.sim.source import SimSource

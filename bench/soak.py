@@ -205,7 +205,7 @@ def soak(bundle_path: Path, duration: float, sample_s: float, warmup_s: float, w
          robot_spec: str, screen_on: bool, realtime: bool = True, keep_log: Path | None = None) -> dict:
     from pipeline.runtime import load_bundle
     from pipeline.runtime.deploy import DeployConfig, Runtime
-    from pipeline.runtime.robots.base import open_robot
+    from pipeline.runtime.robots import open_robot
     from pipeline.runtime.screen import Screen
     from pipeline.runtime.script import load_script
     from pipeline.runtime.tasks import load_mapping, load_tasks

@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import signal
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
 import typer
 
 from cli.common import console, workspace
-from pipeline.errors import UserError
 
 _SHOWN = {"say": ("say", "cyan"), "transition": ("prtm", "magenta"), "robot": ("robot", "green"), "gesture": ("gesture", "yellow")}
 
@@ -35,6 +32,19 @@ def _line(entry: dict[str, Any]) -> str | None:
 def _interrupt(signum: int, frame: object) -> None:
     """SIGTERM ends a deploy as Ctrl-C does: the robot is stopped on the way out."""
     raise KeyboardInterrupt
+
+
+def _show(entry: dict[str, Any]) -> None:
+    text = _line(entry)
+    if text:
+        console.print(text, highlight=False)
+
+
+def _ready(url: str | None) -> None:
+    """The runtime is assembled: from now on SIGTERM stops it; say where the screen is."""
+    signal.signal(signal.SIGTERM, _interrupt)
+    if url is not None:
+        console.print(f"screen: {url}", highlight=False)
 
 
 def deploy_cmd(
@@ -69,97 +79,20 @@ def deploy_cmd(
     Example: hri deploy --script scenarios/bring-tool.yaml --snapshot artifacts/deploy/iiwa.png
     Example: hri deploy artifacts/bundles/hri-1.0.0.onnx --source techmcs:COM3 --driver lab.sdk:Hub --uwb tcp://10.0.0.5:7000 --robot kst://172.31.1.147
     """
-    from pipeline.fileio import write_atomic
-    from pipeline.bundle.load import newest as newest_bundle
-    from pipeline.runtime import load_bundle
-    from pipeline.runtime.deploy import DeployConfig, Runtime
-    from pipeline.runtime.recognizer import RecognizerConfig
-    from pipeline.runtime.robots.base import open_robot
-    from pipeline.runtime.script import ScriptRunner, load_script
-    from pipeline.runtime.tasks import load_mapping, load_tasks
-    from pipeline.sources import open_source
-    from pipeline.speech import Speaker
-    from pipeline.workspace import check_subject
+    from pipeline.runtime.launch import DeployOptions, deploy
 
-    ws = workspace()
-    path = bundle or newest_bundle(ws.artifacts / "bundles")
-    b = load_bundle(path)
-    b.verify()
-    worker = load_script(script) if script else None
-    if worker and not source.startswith("sim"):
-        raise UserError("--script drives the simulated worker: use it with --source sim")
-    who = check_subject(subject or (worker.subject if worker else "A"))
-    live = realtime if realtime is not None else worker is None
-    seg = b.manifest.get("segmentation", {})
-    if calibration:
-        from cli.segmentation import load_calibration
-
-        cal = load_calibration(calibration)
-        thresholds, w, k_s = dict(zip(cal.features, cal.thresholds)), cal.params.w, cal.params.k_s
-    elif seg.get("thresholds"):
-        thresholds, w, k_s = seg["thresholds"], seg["w"], seg["k_s"]
-    else:
-        raise UserError(f"{path} ships no segmentation thresholds: give --calibration artifacts/calibration/<subject>.json")
-    task_tree, mapping = load_tasks(tasks), load_mapping(gestures)
-    if source == "cell":
-        raise UserError("--source cell: name the IMU hub's port, --source techmcs:PORT --driver package.module:Class, "
-                        "and the UWB tag with --uwb")
-    src = open_source(source, who, seed=seed, realtime=live, driver=driver, uwb=uwb)
-    bot = open_robot(robot, task_tree.rel_vel)
-    if speech not in ("espeak", "none", "auto"):
-        raise UserError(f"--speech must be espeak, none or auto, got {speech!r}")
-    speaker = Speaker(enabled=speech == "espeak" or (speech == "auto" and live))
-    view = None
-    if screen == "web":
-        from pipeline.runtime.screen import Screen
-
-        view = Screen(port=screen_port).start()
-    elif screen != "none":
-        raise UserError(f"--screen must be web or none, got {screen!r}")
-    if snapshot is not None and not hasattr(bot, "snapshot"):
-        raise UserError("--snapshot needs --robot sim")
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    log_path = log or ws.artifacts / "deploy" / f"{stamp}.jsonl"
-    log_path.parent.mkdir(parents=True, exist_ok=True)
-    writer = None
-    if record:
-        from pipeline.recording.writer import RecordingWriter
-
-        session = {"subject": who, "protocol": "deploy", "source": source, "bundle": b.version, "robot": robot}
-        target = ws.new_recording(who)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        writer = RecordingWriter(target, src.layout, session, wall_clock=live)
-    config = DeployConfig(RecognizerConfig(zone_m=zone), max_s=duration)
-
-    def show(entry: dict[str, Any]) -> None:
-        text = _line(entry)
-        if text:
-            console.print(text, highlight=False)
-
-    signal.signal(signal.SIGTERM, _interrupt)
-    with open(log_path, "w") as transcript:
-        runtime = Runtime(b, src, bot, task_tree, mapping, thresholds, w, k_s, speak=speaker.say, screen=view,
-                          transcript=transcript, writer=writer, script=ScriptRunner(worker, src.cue) if worker else None,
-                          sequence_mode=sequence, config=config, source_name=source, on_log=show, snapshot=snapshot)
-        if view is not None:
-            console.print(f"screen: {view.url}", highlight=False)
-        try:
-            stats = runtime.run()
-        except KeyboardInterrupt:
-            console.print("interrupted: robot stopped")
-            stats = runtime.stats
-        finally:
-            speaker.stop()
-            if writer is not None:
-                writer.close()
-    summary = stats.summary()
+    options = DeployOptions(bundle, source, driver, uwb, subject, robot, tasks, gestures, calibration, script, sequence, speech,
+                            screen, screen_port, record, log, snapshot, realtime, duration, zone, seed)
+    result = deploy(workspace(), options, on_log=_show, on_ready=_ready)
+    if result.interrupted:
+        console.print("interrupted: robot stopped")
+    summary = result.summary
     frame, command = summary["frame_ms"], summary["gesture_to_command_ms"]
     console.print(f"{summary['frames']} frames, {summary['gestures']} gestures ({summary['sent']} sent to the PRTM); "
                   f"per frame p50 {frame.get('p50', 0):.2f} / p99 {frame.get('p99', 0):.2f} ms; "
                   f"gesture to robot command p99 {command.get('p99', 0):.1f} ms over {command['n']}", highlight=False)
-    write_atomic(log_path.with_suffix(".summary.json"), lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n"))
     if snapshot is not None:
         console.print(f"snapshot: {snapshot}")
-    if writer is not None:
-        console.print(f"recording: {target}")
-    print(log_path)
+    if result.recording is not None:
+        console.print(f"recording: {result.recording}")
+    print(result.log)

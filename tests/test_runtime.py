@@ -18,7 +18,8 @@ from pipeline.runtime import load_bundle
 from pipeline.runtime.deploy import DeployConfig, Runtime
 from pipeline.runtime.link import MAX_LINE, GestureClient, PrtmServer
 from pipeline.runtime.prtm import STATES, Prtm
-from pipeline.runtime.robots.base import RobotState, open_robot
+from pipeline.runtime.robots import open_robot
+from pipeline.runtime.robots.base import RobotState
 from pipeline.runtime.safety import FrameWatchdog, Separation
 from pipeline.runtime.screen import Screen
 from pipeline.runtime.script import ScriptRunner, load_script, parse_script
@@ -392,7 +393,7 @@ def test_the_live_runtime_imports_nothing_from_training():
     from conftest import ROOT
 
     code = ("import sys, pipeline.runtime.deploy, pipeline.runtime.robots.kst, pipeline.runtime.robots.dry, "
-            "pipeline.runtime.screen, pipeline.sim.source, cli.deploy; "
+            "pipeline.runtime.screen, pipeline.runtime.launch, pipeline.sim.source, cli.deploy; "
             "heavy = {'torch', 'sklearn', 'deap', 'pandas', 'skl2onnx', 'aeon'} & set(sys.modules); assert not heavy, heavy")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr

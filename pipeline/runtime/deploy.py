@@ -6,6 +6,7 @@ the robot, then carry out the PRTM's effects. The runtime clock is the sensor's 
 since the first frame), so a simulated session runs as fast as the machine allows and gives
 the same transcript every time. Every recognised gesture, PRTM transition, spoken line and
 robot command goes to the transcript (JSON lines) and, with a writer, into the MCAP.
+``pipeline.runtime.launch`` assembles a :class:`Runtime` from the command's options.
 """
 
 from __future__ import annotations

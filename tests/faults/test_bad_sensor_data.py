@@ -35,7 +35,7 @@ from pipeline.recording import quality, tables  # noqa: E402
 from pipeline.runtime import load_bundle  # noqa: E402
 from pipeline.runtime.deploy import Runtime  # noqa: E402
 from pipeline.runtime.recognizer import Recognizer, RecognizerConfig  # noqa: E402
-from pipeline.runtime.robots.base import open_robot  # noqa: E402
+from pipeline.runtime.robots import open_robot  # noqa: E402
 from pipeline.runtime.tasks import load_mapping, load_tasks  # noqa: E402
 from pipeline.sim.source import SimSource  # noqa: E402
 

@@ -1,0 +1,159 @@
+"""``hri deploy`` assembled from its options: bundle, worker script, segmentation thresholds,
+tasks, source, robot, speech, screen, transcript and recording, then one live run.
+
+Checks come in a fixed order, each a one-line :class:`~pipeline.errors.UserError`, before
+the robot link opens. The run ends with the script, ``duration``, or Ctrl-C (SIGTERM too,
+where the command maps it so): either way the robot is stopped, speech ends, the recording
+is closed and ``<transcript>.summary.json`` gets the run's latencies.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+from pipeline.bundle.load import Bundle
+from pipeline.errors import UserError
+from pipeline.fileio import write_atomic
+from pipeline.workspace import Workspace, check_subject
+
+
+@dataclass(frozen=True)
+class DeployOptions:
+    """What ``hri deploy`` was asked for (its options' help says what each one means)."""
+
+    bundle: Path | None
+    source: str
+    driver: str | None
+    uwb: str | None
+    subject: str | None
+    robot: str
+    tasks: str
+    gestures: str
+    calibration: Path | None
+    script: Path | None
+    sequence: bool
+    speech: str
+    screen: str
+    screen_port: int
+    record: bool
+    log: Path | None
+    snapshot: Path | None
+    realtime: bool | None
+    duration: float | None
+    zone: float
+    seed: int
+
+
+@dataclass(frozen=True)
+class DeployResult:
+    """How the run went: :meth:`~pipeline.runtime.deploy.Stats.summary`, the transcript, the MCAP if recorded."""
+
+    summary: dict[str, Any]
+    log: Path
+    interrupted: bool
+    recording: Path | None
+
+
+def _segmentation(bundle: Bundle, path: Path, calibration: Path | None) -> tuple[dict[str, float], int, float]:
+    """Thresholds, w and k_s: the given calibration's, else the bundle's."""
+    seg = bundle.manifest.get("segmentation", {})
+    if calibration:
+        from pipeline.segmentation.store import load_calibration
+
+        cal = load_calibration(calibration)
+        return dict(zip(cal.features, cal.thresholds)), cal.params.w, cal.params.k_s
+    if seg.get("thresholds"):
+        return seg["thresholds"], seg["w"], seg["k_s"]
+    raise UserError(f"{path} ships no segmentation thresholds: give --calibration artifacts/calibration/<subject>.json")
+
+
+def _speaker(speech: str, live: bool):
+    from pipeline.speech import Speaker
+
+    if speech not in ("espeak", "none", "auto"):
+        raise UserError(f"--speech must be espeak, none or auto, got {speech!r}")
+    return Speaker(enabled=speech == "espeak" or (speech == "auto" and live))
+
+
+def _screen(screen: str, port: int):
+    """A started screen page, or None."""
+    if screen == "web":
+        from pipeline.runtime.screen import Screen
+
+        return Screen(port=port).start()
+    if screen != "none":
+        raise UserError(f"--screen must be web or none, got {screen!r}")
+    return None
+
+
+def _recording(ws: Workspace, o: DeployOptions, who: str, bundle: Bundle, src: Any, live: bool):
+    """The new MCAP of the live session and its writer."""
+    from pipeline.recording.writer import RecordingWriter
+
+    session = {"subject": who, "protocol": "deploy", "source": o.source, "bundle": bundle.version, "robot": o.robot}
+    target = ws.new_recording(who)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    return target, RecordingWriter(target, src.layout, session, wall_clock=live)
+
+
+def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], None],
+           on_ready: Callable[[str | None], None]) -> DeployResult:
+    """Assemble the runtime, call ``on_ready`` with the screen's URL (None without one), run it.
+
+    ``on_log`` sees every transcript entry as it is written."""
+    from pipeline.bundle.load import newest as newest_bundle
+    from pipeline.runtime import load_bundle
+    from pipeline.runtime.deploy import DeployConfig, Runtime
+    from pipeline.runtime.recognizer import RecognizerConfig
+    from pipeline.runtime.robots import open_robot
+    from pipeline.runtime.script import ScriptRunner, load_script
+    from pipeline.runtime.tasks import load_mapping, load_tasks
+    from pipeline.sources import open_source
+
+    path = o.bundle or newest_bundle(ws.artifacts / "bundles")
+    b = load_bundle(path)
+    b.verify()
+    worker = load_script(o.script) if o.script else None
+    if worker and not o.source.startswith("sim"):
+        raise UserError("--script drives the simulated worker: use it with --source sim")
+    who = check_subject(o.subject or (worker.subject if worker else "A"))
+    live = o.realtime if o.realtime is not None else worker is None
+    thresholds, w, k_s = _segmentation(b, path, o.calibration)
+    task_tree, mapping = load_tasks(o.tasks), load_mapping(o.gestures)
+    if o.source == "cell":
+        raise UserError("--source cell: name the IMU hub's port, --source techmcs:PORT --driver package.module:Class, "
+                        "and the UWB tag with --uwb")
+    src = open_source(o.source, who, seed=o.seed, realtime=live, driver=o.driver, uwb=o.uwb)
+    bot = open_robot(o.robot, task_tree.rel_vel)
+    speaker = _speaker(o.speech, live)
+    view = _screen(o.screen, o.screen_port)
+    if o.snapshot is not None and not hasattr(bot, "snapshot"):
+        raise UserError("--snapshot needs --robot sim")
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    log_path = o.log or ws.artifacts / "deploy" / f"{stamp}.jsonl"
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    target, writer = _recording(ws, o, who, b, src, live) if o.record else (None, None)
+    config = DeployConfig(RecognizerConfig(zone_m=o.zone), max_s=o.duration)
+    interrupted = False
+    with open(log_path, "w") as transcript:
+        runtime = Runtime(b, src, bot, task_tree, mapping, thresholds, w, k_s, speak=speaker.say, screen=view,
+                          transcript=transcript, writer=writer, script=ScriptRunner(worker, src.cue) if worker else None,
+                          sequence_mode=o.sequence, config=config, source_name=o.source, on_log=on_log, snapshot=o.snapshot)
+        on_ready(view.url if view is not None else None)
+        try:
+            stats = runtime.run()
+        except KeyboardInterrupt:
+            interrupted = True
+            stats = runtime.stats
+        finally:
+            speaker.stop()
+            if writer is not None:
+                writer.close()
+    summary = stats.summary()
+    write_atomic(log_path.with_suffix(".summary.json"), lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n"))
+    return DeployResult(summary, log_path, interrupted, target)
