@@ -10,8 +10,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
-
 from pipeline import datasets
 from pipeline.errors import UserError
 from pipeline.features.spec import FeatureSpec
@@ -67,8 +65,7 @@ def build_calibrations(ws: Workspace, segmentation: str, calibration: Path | Non
     return lambda s: shared or load_calibration(calibration_path(ws, s))
 
 
-def composed_samples(ws: Workspace, found: dict[str, datasets.Dataset],
-                     tested: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]]:
+def composed_samples(ws: Workspace, found: dict[str, datasets.Dataset], tested: list[str]) -> dict[str, tuple]:
     """Each tested subject's composed gestures from their newest recording with composed steps,
     as :func:`~pipeline.datasets.composed_vectors` gives them (segmented as the datasets were).
     Empty without both an SG and a DG dataset; subjects with no such recording are left out."""
