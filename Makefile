@@ -30,6 +30,7 @@ demo: repro
 	  --log artifacts/deploy/bring-tool.jsonl --snapshot artifacts/deploy/iiwa-delivered.png
 	@echo "demo done: Table 1 in artifacts/reports/segmentation.md, Table 2 in artifacts/reports/eval.md, the bundle in artifacts/bundles/, the deploy transcript and the iiwa at the delivered pose in artifacts/deploy/"
 
+# One pytest-xdist worker per core; a test file stays on one worker, so its module fixtures are built once.
 test: install
 	bash .ci/install-chromium  # Debian's chromium for the screen tests, when missing (they skip without it)
-	$(BIN)/python -m pytest -p no:cacheprovider
+	$(BIN)/python -m pytest -p no:cacheprovider -n auto --dist loadfile

@@ -7,8 +7,10 @@ compare a reader's output with the truth array by array.
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -186,6 +188,35 @@ def run_hri(*args: str | os.PathLike, cwd: str | os.PathLike | None = None, env:
     return proc.returncode, proc.stdout, proc.stderr
 
 
+def invoke_hri(*args: str | os.PathLike, cwd: str | os.PathLike | None = None,
+               env: dict[str, str] | None = None) -> tuple[int, str, str]:
+    """``hri ARGS`` through ``cli.app.main`` in this process; what ``run_hri`` returns.
+
+    For tests of parsing, help and one-line user errors, which would otherwise pay a Python and
+    import start-up per case. ``run_hri`` stays the user's view: exit status, no traceback.
+    """
+    import contextlib
+    import io
+
+    from cli.app import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.delenv("HRI_WORKSPACE", raising=False)
+        for key, value in {"COLUMNS": "200", "NO_COLOR": "1", **(env or {})}.items():
+            mp.setenv(key, value)
+        if cwd is not None:
+            mp.chdir(cwd)
+        mp.setattr(sys, "argv", ["hri", *map(str, args)])
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                main()
+                code = 0
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else int(exc.code is not None)
+    return code, out.getvalue(), err.getvalue()
+
+
 @pytest.fixture(scope="session")
 def technaid_file(tmp_path_factory) -> Written:
     """A 10-second technaid-5 session (with UWB and annotations), written once per run."""
@@ -216,13 +247,33 @@ def simulate(path: str | Path, subject: str, protocol="segmentation", seed: int 
 GESTURE_LABELS = [f"SG{i}" for i in range(1, 9)] + [f"DG{i}" for i in range(1, 5)]
 
 
-@pytest.fixture(scope="session")
-def gesture_workspace(tmp_path_factory) -> Path:
-    """A workspace with small gesture sessions of A, B and C and their datasets (built once per run).
-    Tests that write into it copy it first."""
+def built_once(tmp_path_factory, name: str, build: Callable[[Path], None]) -> Path:
+    """A directory that ``build(root)`` fills once per run, and this process's own copy of it.
+
+    Under pytest-xdist the workers share one build: the first to ask builds under a lock, the
+    others wait and copy. Each gets a copy so that what one writes no other worker sees.
+    """
+    if "PYTEST_XDIST_WORKER" not in os.environ:
+        root = tmp_path_factory.mktemp(name)
+        build(root)
+        return root
+    from filelock import FileLock
+
+    run = tmp_path_factory.getbasetemp().parent  # this run's directory, common to its workers
+    shared, done = run / name, run / f"{name}.done"
+    with FileLock(str(run / f"{name}.lock")):
+        if not done.exists():
+            shutil.rmtree(shared, ignore_errors=True)  # a worker before this one failed half-way
+            shared.mkdir()
+            build(shared)
+            done.touch()
+    return Path(shutil.copytree(shared, tmp_path_factory.mktemp(name) / "ws"))
+
+
+def _build_gestures(root: Path) -> None:
+    """Small gesture sessions of A, B and C, and their oracle-segmented datasets."""
     from pipeline.protocol import expand
 
-    root = tmp_path_factory.mktemp("gestures")
     proto = expand({"name": "small", "seed": 0, "sections": [
         {"gestures": {"labels": GESTURE_LABELS, "repetitions": 8, "sg_s": 3.0, "dg_s": 5.0, "rest_s": 1.0}},
         {"composed": {"sequences": [["DG1", "SG2"], ["DG3", "SG7"]], "repetitions": 4, "step_s": 12}}]})
@@ -230,27 +281,46 @@ def gesture_workspace(tmp_path_factory) -> Path:
         simulate(root / "recordings" / subject / "20260105T090000Z.mcap", subject, proto)
     code, _, err = run_hri("dataset", "build", "--subjects", "A,B,C", "--segmentation", "oracle", cwd=root, timeout=120)
     assert code == 0, err
-    return root
+
+
+@pytest.fixture(scope="session")
+def gesture_workspace(tmp_path_factory) -> Path:
+    """A workspace with small gesture sessions of A, B and C and their datasets (built once per run).
+    Tests that write into it copy it first."""
+    return built_once(tmp_path_factory, "gestures", _build_gestures)
+
+
+@pytest.fixture(scope="session")
+def trained_workspace(gesture_workspace, tmp_path_factory) -> Path:
+    """``gesture_workspace`` with ``hri train --subjects A,B`` run in it (the default heads: MLP and
+    SVM, for SG and DG), trained once per run. Tests that write into it copy it first."""
+
+    def build(root: Path) -> None:
+        shutil.copytree(gesture_workspace, root, dirs_exist_ok=True)
+        code, _, err = run_hri("train", "--subjects", "A,B", cwd=root, timeout=180)
+        assert code == 0, err
+
+    return built_once(tmp_path_factory, "trained", build)
 
 
 @pytest.fixture(scope="session")
 def deploy_workspace(gesture_workspace, tmp_path_factory) -> Path:
     """``gesture_workspace`` plus the experts' calibration, motion-segmented datasets, MLPs and a
     bundle (artifacts/bundles/hri-1.0.0.onnx) that ships the experts' thresholds."""
-    import shutil
 
-    root = tmp_path_factory.mktemp("deploy") / "ws"
-    shutil.copytree(gesture_workspace, root)
-    for subject in ("A", "B"):
-        simulate(root / "recordings" / subject / "20260105T080000Z.mcap", subject, "calibration")
-    for args in (("calibrate", "--subject", "experts", "--from", "A,B", "--generations", "20"),
-                 ("dataset", "build", "--subjects", "A,B,C", "--segmentation", "motion",
-                  "--calibration", "artifacts/calibration/experts.json"),
-                 ("train", "--subjects", "A,B", "--model", "mlp"),
-                 ("export",)):
-        code, _, err = run_hri(*args, cwd=root, timeout=300)
-        assert code == 0, f"hri {' '.join(args)}: {err}"
-    return root
+    def build(root: Path) -> None:
+        shutil.copytree(gesture_workspace, root, dirs_exist_ok=True)
+        for subject in ("A", "B"):
+            simulate(root / "recordings" / subject / "20260105T080000Z.mcap", subject, "calibration")
+        for args in (("calibrate", "--subject", "experts", "--from", "A,B", "--generations", "20"),
+                     ("dataset", "build", "--subjects", "A,B,C", "--segmentation", "motion",
+                      "--calibration", "artifacts/calibration/experts.json"),
+                     ("train", "--subjects", "A,B", "--model", "mlp"),
+                     ("export",)):
+            code, _, err = run_hri(*args, cwd=root, timeout=300)
+            assert code == 0, f"hri {' '.join(args)}: {err}"
+
+    return built_once(tmp_path_factory, "deploy", build)
 
 
 #: Inputs to the PRTM other than commands, for the property tests: a timer tick, the robot

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import onnx
 import pytest
-from conftest import ROOT, run_hri
+from conftest import ROOT, invoke_hri, run_hri
 
 from pipeline import datasets
 from pipeline.bundle import export
@@ -21,11 +21,9 @@ from pipeline.training import labels
 
 
 @pytest.fixture(scope="module")
-def ws(gesture_workspace, tmp_path_factory):
+def ws(trained_workspace, tmp_path_factory):
     root = tmp_path_factory.mktemp("bundle") / "ws"
-    shutil.copytree(gesture_workspace, root)
-    code, _, err = run_hri("train", "--subjects", "A,B", cwd=root, timeout=180)
-    assert code == 0, err
+    shutil.copytree(trained_workspace, root)
     code, out, err = run_hri("export", cwd=root, timeout=180)
     assert code == 0, err
     assert out.strip().splitlines()[-1].endswith("hri-1.0.0.onnx")
@@ -89,10 +87,10 @@ def test_versions_bump_and_nothing_is_overwritten(ws):
     code, out, err = run_hri("export", "--model", "svm", cwd=ws, timeout=180)
     assert code == 0, err
     assert out.strip().endswith("hri-1.0.1.onnx") and read_manifest(ws / "artifacts/bundles/hri-1.0.1.onnx")["heads"]["sg"]["method"] == "svm"
-    code, _, err = run_hri("export", "--version", "1.0.0", cwd=ws, timeout=180)
-    assert code == 1 and "exists" in err and "Traceback" not in err
+    code, _, err = invoke_hri("export", "--version", "1.0.0", cwd=ws)
+    assert code == 1 and "exists" in err and len(err.strip().splitlines()) == 1
     assert sha256_file(ws / "artifacts/bundles/hri-1.0.0.onnx") == before
-    code, _, err = run_hri("export", "--version", "v2", cwd=ws, timeout=180)
+    code, _, err = invoke_hri("export", "--version", "v2", cwd=ws)
     assert code == 1 and "MAJOR.MINOR.PATCH" in err
     folder = ws / "artifacts/bundles"
     draft = read_manifest(folder / "hri-1.0.0.onnx")
@@ -158,8 +156,8 @@ def test_files_that_are_not_bundles_are_refused(ws, tmp_path, technaid_file):
                          (ws / "artifacts/models/sg-svm.onnx", "not an hri bundle"), (tmp_path / "missing.onnx", "not found")]:
         with pytest.raises(UserError, match=needle):
             load(path)
-        code, _, err = run_hri("bundle", "verify", path)
-        assert code == 1 and needle in err and "Traceback" not in err
+        code, _, err = invoke_hri("bundle", "verify", path)
+        assert code == 1 and needle in err and len(err.strip().splitlines()) == 1
 
 
 def test_a_source_with_another_layout_is_refused(bundle_path):

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import re
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import run_hri, write_recording
+from conftest import invoke_hri, run_hri, write_recording
 
 from cli.app import app
 
@@ -32,11 +31,8 @@ LEAVES, GROUPS = command_tree(app)
 
 @pytest.fixture(scope="module")
 def helps() -> dict[tuple[str, ...], tuple[int, str, str]]:
-    """``--help`` of the root, every group and every command, run two at a time."""
-    paths = [(), *GROUPS, *LEAVES]
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        results = list(pool.map(lambda p: run_hri(*p, "--help"), paths))
-    return dict(zip(paths, results))
+    """``--help`` of the root, every group and every command (in process: the parsing is the same)."""
+    return {p: invoke_hri(*p, "--help") for p in [(), *GROUPS, *LEAVES]}
 
 
 def test_the_tree_is_what_the_docs_promise() -> None:

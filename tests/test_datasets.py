@@ -4,7 +4,7 @@ import hashlib
 
 import numpy as np
 import pytest
-from conftest import run_hri, simulate
+from conftest import invoke_hri, run_hri, simulate
 
 from pipeline import datasets
 from pipeline.errors import UserError
@@ -112,8 +112,8 @@ def test_foreign_and_corrupt_datasets_are_refused(tmp_path, ws):
     for path, needle in [(foreign, "not an hri dataset"), (corrupt, "not a readable Parquet"), (tmp_path / "no.parquet", "not found")]:
         with pytest.raises(UserError, match=needle):
             datasets.load(path)
-        code, _, err = run_hri("dataset", "info", path, cwd=ws)
-        assert code == 1 and needle in err and "Traceback" not in err
+        code, _, err = invoke_hri("dataset", "info", path, cwd=ws)
+        assert code == 1 and needle in err and len(err.strip().splitlines()) == 1
 
 
 def test_subject_without_gesture_recordings_and_dg_without_truth(ws, tmp_path):

@@ -1,4 +1,4 @@
-"""Table import and export: round trips (hypothesis) and bad input through the real CLI."""
+"""Table import and export: round trips (hypothesis), through the real CLI, and bad input through its entry point."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import run_hri, write_recording
+from conftest import invoke_hri, run_hri, write_recording
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -202,7 +202,7 @@ def test_times_closer_than_a_nanosecond_are_duplicates(tmp_path: Path) -> None:
         tables.import_table(tmp_path / "t.csv", layout)
 
 
-# -- bad input through the real CLI ----------------------------------------------------------
+# -- bad input through hri's entry point, in process --------------------------------------
 WRIST = {"name": "wrist", "rate_hz": 25, "sites": {"wrist": {"acc": "xyz", "gyr": "xz"}}}
 
 
@@ -303,7 +303,7 @@ BAD_INPUT = {
 def test_bad_input_is_one_line(bad: Path, case: str) -> None:
     args, words = BAD_INPUT[case]
     before = {p.name: p.read_bytes() for p in bad.iterdir()}
-    code, out, err = run_hri(*args, cwd=bad)
+    code, out, err = invoke_hri(*args, cwd=bad)
     assert code == 1, (out, err)
     assert "Traceback" not in err and "Traceback" not in out
     lines = err.strip().splitlines()

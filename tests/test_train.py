@@ -13,15 +13,14 @@ from pipeline.models import store
 from pipeline.training import TrainParams, fit_head, labels, select
 
 @pytest.fixture(scope="module")
-def ws(gesture_workspace, tmp_path_factory):
+def ws(trained_workspace, tmp_path_factory):
+    """A copy of the workspace that ``hri train --subjects A,B`` trained (it asserted exit 0)."""
     root = tmp_path_factory.mktemp("ws") / "ws"
-    shutil.copytree(gesture_workspace, root)
+    shutil.copytree(trained_workspace, root)
     return root
 
 
 def test_train_stores_heads_that_load_and_predict_the_same(ws):
-    code, out, err = run_hri("train", "--subjects", "A,B", cwd=ws, timeout=120)
-    assert code == 0, err
     folder = ws / "artifacts" / "models"
     assert {p.name for p in folder.iterdir()} >= {"sg-mlp.pt", "dg-mlp.pt", "sg-svm.onnx", "dg-svm.onnx", "training.json",
                                                    "sg-mlp.scaler.json", "dg-svm.scaler.json"}
