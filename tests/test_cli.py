@@ -94,27 +94,27 @@ def _listed(stdout: str) -> list[str]:
 
 
 def test_ls_with_workspace_option(workspaces) -> None:
-    code, out, err = run_hri("--workspace", workspaces["A"], "recordings", "ls", cwd=workspaces["cwd"])
+    code, out, err = invoke_hri("--workspace", workspaces["A"], "recordings", "ls", cwd=workspaces["cwd"])
     assert code == 0, err
     assert _listed(out) == ["recordings/alice/20251216T090000Z.mcap", "recordings/alice/20251216T100000Z.mcap"]
     assert "proto-A" in out and "damaged" in out and "bob" not in out
 
 
 def test_ls_with_environment_variable(workspaces) -> None:
-    code, out, err = run_hri("recordings", "ls", cwd=workspaces["cwd"], env={"HRI_WORKSPACE": str(workspaces["B"])})
+    code, out, err = invoke_hri("recordings", "ls", cwd=workspaces["cwd"], env={"HRI_WORKSPACE": str(workspaces["B"])})
     assert code == 0, err
     assert _listed(out) == ["recordings/bob/20251216T090000Z.mcap"] and "proto-B" in out
 
 
 def test_option_beats_environment_and_default_is_cwd(workspaces) -> None:
-    code, out, err = run_hri("-w", workspaces["A"], "recordings", "ls", cwd=workspaces["cwd"],
+    code, out, err = invoke_hri("-w", workspaces["A"], "recordings", "ls", cwd=workspaces["cwd"],
                              env={"HRI_WORKSPACE": str(workspaces["B"])})
     assert code == 0, err
     assert "alice" in out and "bob" not in out
-    code, out, err = run_hri("recordings", "ls", cwd=workspaces["B"])
+    code, out, err = invoke_hri("recordings", "ls", cwd=workspaces["B"])
     assert code == 0, err
     assert _listed(out) == ["recordings/bob/20251216T090000Z.mcap"]
-    code, out, err = run_hri("recordings", "ls", cwd=workspaces["cwd"])
+    code, out, err = invoke_hri("recordings", "ls", cwd=workspaces["cwd"])
     assert code == 0 and "no recordings under recordings" in out
 
 

@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import run_hri, simulate, write_recording
+from conftest import invoke_hri, run_hri, simulate, write_recording
 
 from pipeline.errors import UserError
 from pipeline.protocol import expand
@@ -116,7 +116,7 @@ def test_bad_calibration_files_are_one_line_errors(tmp_path, workspace):
     wrong = tmp_path / "wrong.json"
     wrong.write_text(json.dumps({"format": 1, "subject": "A"}))
     for path, needle in [(bad, "not valid JSON"), (wrong, "not a calibration file"), (tmp_path / "none.json", "calibration not found")]:
-        code, _, err = run_hri("segment", rec, "-c", path, cwd=workspace)
-        assert code == 1 and needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+        code, _, err = invoke_hri("segment", rec, "-c", path, cwd=workspace)
+        assert code == 1 and needle in err and len(err.strip().splitlines()) == 1, err
     code, _, err = run_hri("calibrate", "-s", "Z", cwd=workspace)
     assert code == 1 and "--protocol segmentation" in err
