@@ -31,5 +31,5 @@ demo: repro
 	@echo "demo done: Table 1 in artifacts/reports/segmentation.md, Table 2 in artifacts/reports/eval.md, the bundle in artifacts/bundles/, the deploy transcript and the iiwa at the delivered pose in artifacts/deploy/"
 
 test: install
-	bash .ci/install-chromium  # Debian's chromium for the screen tests, when missing (they skip without it)
+	bash .ci/install-chromium  # Debian's chromium for the screen tests, when missing (they fail without it)
 	$(BIN)/python -m pytest -p no:cacheprovider

@@ -47,7 +47,10 @@ class _Dom(HTMLParser):
 
 
 def dump_dom(url: str, profile: str) -> _Dom:
-    """Load ``url`` in headless Chromium, let its scripts run for 3 s of virtual time, parse the DOM."""
+    """Load ``url`` in headless Chromium, let its scripts run for 3 s of virtual time, parse the DOM.
+    A missing browser fails the test: `make test` installs it (.ci/install-chromium)."""
+    if not os.access(CHROMIUM, os.X_OK):
+        pytest.fail(f"{CHROMIUM} is not installed: run `bash .ci/install-chromium` (make test does)", pytrace=False)
     cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
            "--disable-background-networking", "--disable-component-update", "--disable-sync",
            "--disable-dev-shm-usage", f"--user-data-dir={profile}", "--virtual-time-budget=3000", "--dump-dom", url]
@@ -63,7 +66,3 @@ def dump_dom(url: str, profile: str) -> _Dom:
         proc.wait()
     assert proc.returncode == 0 and "<body" in out, f"chromium exited {proc.returncode}: {out[:300]!r}"
     return _Dom(out)
-
-
-needs_chromium = pytest.mark.skipif(not os.access(CHROMIUM, os.X_OK),
-                                    reason=f"{CHROMIUM} is not installed (.ci/install-chromium installs Debian's chromium)")

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 from conftest import PRTM_EVENTS, prtm_event, run_hri
-from chromium import dump_dom, needs_chromium
+from chromium import dump_dom
 from fake_kst import FakeKstServer
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -357,7 +357,6 @@ def test_deploy_command_writes_transcript_recording_and_refuses_bad_input(deploy
         assert code == 1 and needle in err and "Traceback" not in err, err
 
 
-@needs_chromium
 def test_the_screen_follows_the_prtm_in_chromium(deploy_workspace, tmp_path):
     """The page a worker sees, loaded in headless Chromium, changes as the PRTM moves."""
     bundle = load_bundle(deploy_workspace / "artifacts/bundles/hri-1.0.0.onnx")

@@ -8,7 +8,7 @@ import urllib.error
 import urllib.request
 
 import pytest
-from chromium import dump_dom, needs_chromium
+from chromium import dump_dom
 
 from pipeline.errors import UserError
 from pipeline.runtime.screen import Screen
@@ -133,7 +133,6 @@ def test_busy_port_is_a_user_error(screen):
         Screen(port=screen.port).start()
 
 
-@needs_chromium
 def test_page_in_chromium_shows_the_state_and_the_next_one(screen, tmp_path):
     screen.update(TOOLS)
     dom = dump_dom(screen.url, str(tmp_path / "profile"))
@@ -152,7 +151,6 @@ def test_page_in_chromium_shows_the_state_and_the_next_one(screen, tmp_path):
     assert dom.text["message"] == ""
 
 
-@needs_chromium
 def test_open_page_redraws_in_place_when_the_state_changes(screen, tmp_path):
     """The update lands after the page's first poll, so only a later poll can show it."""
     screen.update(TOOLS)
@@ -170,7 +168,6 @@ def test_open_page_redraws_in_place_when_the_state_changes(screen, tmp_path):
     assert dom.options == [("screwdriver", "highlighted"), ("wrench", "")]
 
 
-@needs_chromium
 def test_tokened_page_passes_its_token_on_to_its_polls(tmp_path):
     with Screen(host="127.0.0.1", token="s3cret").start() as s:
         s.update(TOOLS)
@@ -178,7 +175,6 @@ def test_tokened_page_passes_its_token_on_to_its_polls(tmp_path):
     assert dom.version == "1" and dom.text["layer"] == "TOOLS"
 
 
-@needs_chromium
 def test_page_says_it_is_stale_when_its_polls_fail(screen, tmp_path):
     def dropped() -> bytes:
         raise ConnectionResetError  # the task manager is gone: the poll's connection drops
