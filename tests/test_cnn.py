@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 
 import numpy as np
+import onnxruntime as ort
 import pytest
 import torch
 
@@ -112,7 +113,6 @@ def test_bad_input_is_a_user_error(data, fitted):
 
 
 def test_onnx_export_matches_predict_proba(data, fitted):
-    ort = pytest.importorskip("onnxruntime")
     from pipeline.bundle import export
 
     torch_graph = export._torch_graph  # the exporter of torch heads

@@ -281,15 +281,8 @@ def _doctor_findings(tool: list[str], path: Path) -> list[dict]:
     return [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
 
 
-def _pymcap_cli() -> list[str]:
-    for name in ("pymcap-cli", "mcap"):
-        if (BIN / name).exists():
-            return [str(BIN / name)]
-    pytest.skip("pymcap-cli is not installed in this environment")
-
-
 def test_pymcap_cli_info_and_doctor(technaid_file: Written, partial_file: Written, tmp_path: Path) -> None:
-    tool = _pymcap_cli()
+    tool = [str(BIN / "pymcap-cli")]  # the dev extra's; its absence fails the test
     data = technaid_file.path.read_bytes()
     (tmp_path / "cut.mcap").write_bytes(data[: len(data) * 2 // 3])
     recover(tmp_path / "cut.mcap", tmp_path / "recovered.mcap")

@@ -2,11 +2,9 @@
 
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
-
-h5py = pytest.importorskip("h5py")
-
 from conftest import run_hri
 
 from pipeline import datasets
