@@ -270,3 +270,34 @@ def prtm_event(prtm, kind: str, now: float) -> None:
         prtm.robot(RobotState(False, "failed", error="link lost"), now)
     else:
         prtm.clear(now)
+
+
+# ---- strict skips (issue 16): the only skips a run may have -------------------------------------------
+
+from strict_skips import StrictSkips  # noqa: E402 - kept in this block
+
+pytest_plugins = ["pytester"]  # tests/test_strict_skips.py runs small suites with it
+
+#: The skips allowed: only things outside the project's control, each as (test id without its
+#: parameters, pattern its skip reason must match, why it is allowed). Any other skip, or one of
+#: these for another reason, fails the session (tests/strict_skips.py).
+ALLOWED_SKIPS = (
+    ("tests/test_recording.py::test_go_mcap_info_and_doctor", r"^(no official Go `mcap` binary on PATH|`mcap` on PATH)",
+     "the official Go mcap CLI is a separate binary that no Python package installs"),
+    ("tests/test_real_data.py::test_the_shipped_eaai_layout_reads_the_real_files", r"^the shared EAAI dataset is not here$",
+     "the EAAI files are in ../shared/datasets, which only a clone with shared/ beside it has"),
+    ("tests/test_uc2017.py::test_real_file", r"^the UC2017 data set is not here$",
+     "the UC2017 file is in ../shared/datasets, which only a clone with shared/ beside it has"),
+    ("tests/faults/test_link_and_security.py::test_the_prtm_socket_off_loopback_needs_its_token_on_every_connection",
+     r"^(binding 0\.0\.0\.0 is not permitted here|no non-loopback local address)", "the host's network may forbid it"),
+    ("tests/faults/test_link_and_security.py::test_the_screen_off_loopback_needs_its_token_on_every_request",
+     r"^(binding 0\.0\.0\.0 is not permitted here|no non-loopback local address)", "the host's network may forbid it"),
+    ("tests/faults/test_recorder_faults.py::test_disk_full_on_a_real_tmpfs", r"^cannot mount a tmpfs here",
+     "mounting needs a privilege a container may not have"),
+)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Check skips in the main process only: pytest-xdist's workers hand their reports to it."""
+    if not hasattr(config, "workerinput"):
+        config.pluginmanager.register(StrictSkips(ALLOWED_SKIPS), "strict-skips")
