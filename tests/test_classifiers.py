@@ -1,5 +1,5 @@
 """The SVM (and its ONNX form) and the Table 2 baselines: accuracy on synthetic SG and DG
-gestures, the argmax rule, determinism, input rules, cheap imports; fit+predict times printed."""
+gestures, the argmax rule, determinism and the fit time, input rules, cheap imports."""
 
 from __future__ import annotations
 
@@ -102,14 +102,17 @@ def test_probabilities_and_the_argmax_rule(name):
     assert (proba >= 0).all() and np.allclose(proba.sum(axis=1), 1.0)
     np.testing.assert_array_equal(model.predict(xt), model.classes_[proba.argmax(axis=1)])
     np.testing.assert_array_equal(model.classes_, np.unique(y))
-    assert model.fit_seconds_ >= 0
 
 
 @pytest.mark.parametrize("name", MODELS)
-def test_same_seed_same_output(name):
+def test_same_seed_same_output_and_the_fit_timed(name):
     factory, kind = MODELS[name]
     x, y, xt, _ = data(kind)
-    np.testing.assert_array_equal(factory().fit(x, y).predict_proba(xt), fitted(name).predict_proba(xt))
+    start = time.perf_counter()
+    model = factory().fit(x, y)
+    elapsed = time.perf_counter() - start
+    np.testing.assert_array_equal(model.predict_proba(xt), fitted(name).predict_proba(xt))
+    assert 0 < model.fit_seconds_ <= elapsed  # this fit's own time, inside the call that made it
 
 
 @pytest.mark.parametrize("cls", CLASSES)
@@ -220,22 +223,3 @@ def test_imports_are_cheap():
             "assert not {'sklearn', 'skl2onnx', 'onnxruntime', 'aeon'} & set(sys.modules)")
     subprocess.run([sys.executable, "-c", code], check=True)
 
-
-def test_timing_on_realistic_sizes():
-    """Fit + predict on the sizes of Table 2 (SG 960 x 30 -> 3360, DG 480 x 504 -> 1680): printed only."""
-    sizes = {"sg": sg_data(120, 420, seed=1), "dg": dg_data(120, 420, seed=1)}
-    print()
-    for name, (factory, kind) in MODELS.items():
-        x, y, xt, yt = sizes[kind]
-        start = time.perf_counter()
-        model = factory().fit(x, y)
-        fitted_at = time.perf_counter()
-        accuracy = np.mean(model.predict(xt) == yt)
-        end = time.perf_counter()
-        print(f"{name:14s} train {x.shape} test {len(xt)}: fit {fitted_at - start:6.2f} s, "
-              f"predict {end - fitted_at:6.2f} s, accuracy {accuracy:.3f}")
-        if isinstance(model, GestureSVM):
-            onnx = OnnxClassifier(model.to_onnx(), model.classes_)
-            start = time.perf_counter()
-            onnx.predict(xt)
-            print(f"{name + ' onnx':14s} predict {time.perf_counter() - start:6.2f} s")
