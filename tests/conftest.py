@@ -26,6 +26,9 @@ T0_NS = 1_765_875_600_000_000_000  # 2025-12-16T09:00:00Z
 GRAVITY = np.array([0.0, 0.0, 9.80665])
 EARTH_FIELD_T = np.array([2.1e-5, 0.0, -4.3e-5])  # tesla, mid-latitude
 UWB_HZ = 10.0
+#: How far a float64 graph's float32 probabilities may be from float64 ones: half a float32 step
+#: below 1 (2^-25, 3.0e-8), plus float64 noise. The bundle's MLP and CNN heads agree to this.
+FLOAT32_ROUNDING = 2.0**-25 + 1e-12
 
 #: A layout that exercises the less common paths: partial axes, a magnetometer, euler.
 PARTIAL_LAYOUT = {

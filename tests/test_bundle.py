@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import onnx
 import pytest
-from conftest import ROOT, run_hri
+from conftest import FLOAT32_ROUNDING, ROOT, run_hri
 
 from pipeline import datasets
 from pipeline.bundle import export
@@ -73,7 +73,7 @@ def test_runtime_gives_the_heads_probabilities_and_decisions(ws, bundle_path):
         x = ds.x.astype(np.float32)
         want = heads[(kind, "mlp")].predict_proba(x.astype(np.float64))
         got = bundle.predict_proba(kind, x)
-        assert np.abs(got - want).max() <= export.PARITY_TOLERANCE
+        assert np.abs(got - want).max() <= FLOAT32_ROUNDING  # float64 inside, as trained: only the output's rounding
         predicted, confidence = bundle.predict(kind, x)
         assert (predicted == heads[(kind, "mlp")].predict(x.astype(np.float64))).all()
         assert np.allclose(confidence, got.max(axis=1))

@@ -9,6 +9,7 @@ import numpy as np
 import onnxruntime as ort
 import pytest
 import torch
+from conftest import FLOAT32_ROUNDING
 
 from pipeline.errors import UserError
 from pipeline.features.scaling import RangeScaler
@@ -125,5 +126,5 @@ def test_onnx_export_matches_predict_proba(data, fitted):
     x32 = raw.astype(np.float32)
     got = session.run(None, {"features": x32})[0]
     want = head.predict_proba(x32.astype(np.float64))
-    assert np.abs(got - want).max() < 1e-5
+    assert np.abs(got - want).max() <= FLOAT32_ROUNDING  # float64 inside: only the output's rounding
     assert (got.argmax(axis=1) == want.argmax(axis=1)).all()

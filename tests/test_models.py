@@ -82,8 +82,9 @@ def test_scg_reaches_the_bfgs_minimum_of_a_convex_problem():
             if opt.converged:
                 break
     assert opt.converged and len(losses) < 200
-    assert losses[-1] == pytest.approx(ref.fun, rel=1e-8)
-    np.testing.assert_allclose(theta.detach().numpy(), ref.x, atol=1e-4)
+    # The README's figures (seed 0: loss 3.4e-16 apart relative, weights 5.6e-8), with a margin of 2-3x.
+    assert abs(losses[-1] - ref.fun) <= 1e-15 * ref.fun
+    np.testing.assert_allclose(theta.detach().numpy(), ref.x, rtol=0, atol=1e-7)
 
 
 @pytest.mark.parametrize("optimizer", ["scg", "adam"])
