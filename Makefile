@@ -32,5 +32,5 @@ demo: repro
 
 # One pytest-xdist worker per core; a test file stays on one worker, so its module fixtures are built once.
 test: install
-	bash .ci/install-chromium  # Debian's chromium for the screen tests, when missing (they skip without it)
+	bash .ci/install-chromium  # Debian's chromium for the screen tests, when missing (they fail without it)
 	$(BIN)/python -m pytest -p no:cacheprovider -n auto --dist loadfile

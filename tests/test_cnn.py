@@ -6,8 +6,10 @@ from __future__ import annotations
 import io
 
 import numpy as np
+import onnxruntime as ort
 import pytest
 import torch
+from conftest import FLOAT32_ROUNDING
 
 from pipeline.errors import UserError
 from pipeline.features.scaling import RangeScaler
@@ -112,7 +114,6 @@ def test_bad_input_is_a_user_error(data, fitted):
 
 
 def test_onnx_export_matches_predict_proba(data, fitted):
-    ort = pytest.importorskip("onnxruntime")
     from pipeline.bundle import export
 
     torch_graph = export._torch_graph  # the exporter of torch heads
@@ -125,5 +126,5 @@ def test_onnx_export_matches_predict_proba(data, fitted):
     x32 = raw.astype(np.float32)
     got = session.run(None, {"features": x32})[0]
     want = head.predict_proba(x32.astype(np.float64))
-    assert np.abs(got - want).max() < 1e-5
+    assert np.abs(got - want).max() <= FLOAT32_ROUNDING  # float64 inside: only the output's rounding
     assert (got.argmax(axis=1) == want.argmax(axis=1)).all()
