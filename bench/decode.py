@@ -4,7 +4,7 @@
     .venv/bin/python bench/decode.py --minutes 5 --repeat 3
     .venv/bin/python bench/decode.py --sim           # a simulated session (pipeline.sim), if present
 
-The synthetic session is the test suite's (``tests/conftest.py``): 5 IMUs at 25 Hz with
+The synthetic session is the test suite's (``pipeline/recording/synthetic.py``): 5 IMUs at 25 Hz with
 unit quaternions, gravity in acc and gyro noise, UWB at 10 Hz, an annotation every 2 s,
 written with ``RecordingWriter`` once into a temporary directory. Both readers run on the
 same file; each is timed ``--repeat`` times (best and median). The generic decoder touches
@@ -15,17 +15,14 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def synthetic(path: Path, minutes: float) -> str:
-    sys.path.insert(0, str(ROOT / "tests"))
-    from conftest import write_recording
+    from pipeline.recording.synthetic import write_recording
 
     write_recording(path, "technaid-5", seconds=minutes * 60, seed=0, batch_frames=5)
     return f"synthetic technaid-5, {minutes:g} min at 25 Hz + UWB 10 Hz + annotations"

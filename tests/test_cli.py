@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import invoke_hri, run_hri, write_recording
+from conftest import invoke_hri, run_hri
+from pipeline.recording.synthetic import write_recording
 
 from cli.app import app
 

@@ -51,3 +51,10 @@ def test_the_robots_imports_form_no_circle():
 
     for module in edges:
         visit(module, ())
+
+
+def test_the_benchmarks_import_nothing_from_the_tests():
+    test_modules = {p.stem for p in (ROOT / "tests").rglob("*.py")} | {"tests"}
+    for path in sorted((ROOT / "bench").glob("*.py")):
+        wrong = {m for m in _imports(path) if m.split(".")[0] in test_modules}
+        assert not wrong, f"{path.name} imports {sorted(wrong)}"

@@ -7,7 +7,7 @@ import sys
 import time
 
 import yaml
-from conftest import write_recording
+from pipeline.recording.synthetic import write_recording
 
 from pipeline.protocol import STEP_KINDS
 from pipeline.recording.reader import read_recording

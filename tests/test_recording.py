@@ -15,14 +15,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import (
+from conftest import run_hri
+from pipeline.recording.synthetic import (
     T0_NS,
     Written,
     make_annotations,
     make_frames,
     make_uwb,
     recording_batches,
-    run_hri,
     write_recording,
 )
 

@@ -4,7 +4,8 @@ import json
 
 import numpy as np
 import pytest
-from conftest import invoke_hri, run_hri, simulate, write_recording
+from conftest import invoke_hri, run_hri, simulate
+from pipeline.recording.synthetic import write_recording
 
 from pipeline.errors import UserError
 from pipeline.protocol import expand

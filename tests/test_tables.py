@@ -9,7 +9,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import invoke_hri, run_hri, write_recording
+from conftest import invoke_hri, run_hri
+from pipeline.recording.synthetic import write_recording
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays

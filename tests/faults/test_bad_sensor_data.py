@@ -26,7 +26,8 @@ import pytest
 
 pytestmark = pytest.mark.faults
 
-from conftest import make_frames, run_hri  # noqa: E402
+from conftest import run_hri  # noqa: E402
+from pipeline.recording.synthetic import make_frames
 
 from pipeline.frames import Batch, ImuBatch  # noqa: E402
 from pipeline.layout import load_layout  # noqa: E402
