@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import json
+import socket
 import threading
 import urllib.error
 import urllib.request
+
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 from chromium import dump_dom, needs_chromium
 
 from pipeline.errors import UserError
-from pipeline.runtime.screen import Screen
+from pipeline.runtime.screen import Screen, _Server
 
 TOOLS = {"layer": "TOOLS", "options": ["screwdriver", "wrench", "hex key"], "highlighted": 1,
          "robot": "idle at home", "next_task": "bring the wrench", "gesture": "SG7", "confidence": 0.97,
@@ -64,6 +67,48 @@ def test_concurrent_updates_each_count_once(screen):
     for t in threads:
         t.join()
     assert screen.version == 200 and json.loads(get(screen.url + "state")[2])["version"] == 200
+
+
+def _get_state(sock: socket.socket) -> dict:
+    """One ``GET /state`` on a connected socket: the reply's JSON (the server closes the connection)."""
+    sock.settimeout(30)
+    sock.sendall(b"GET /state HTTP/1.0\r\n\r\n")
+    with sock, sock.makefile("rb") as reply:
+        assert reply.readline().split()[1] == b"200"
+        return json.loads(reply.read().split(b"\r\n\r\n", 1)[1])
+
+
+def test_clients_that_connect_while_the_server_thread_is_held_up_are_all_answered(monkeypatch):
+    """A busy cell PC may not run the screen's thread for a while (the loop, the GIL, other work):
+    polls that connect meanwhile wait in the kernel's accept queue and are answered once it runs,
+    none refused or left to time out. The thread is held here until every client has connected,
+    so which connections the kernel keeps depends on its queue alone, not on the machine's speed."""
+    held = threading.Event()
+    serve = _Server.serve_forever
+
+    def held_up(self, **kwargs):
+        held.wait()
+        serve(self, **kwargs)
+
+    monkeypatch.setattr(_Server, "serve_forever", held_up)
+    clients = 64  # a dozen open pages, each polling five times a second, held up for a second
+
+    def connect(_):
+        try:
+            return socket.create_connection(("127.0.0.1", s.port), timeout=2)
+        except OSError as exc:  # a full queue drops the SYN: the connect times out
+            return exc
+
+    with Screen().start() as s:
+        s.update(TOOLS)
+        with ThreadPoolExecutor(clients) as pool:
+            socks = list(pool.map(connect, range(clients)))
+        held.set()
+        failed = [c for c in socks if isinstance(c, OSError)]
+        assert not failed, f"{len(failed)} of {clients} connects failed: {failed[0]!r}"
+        with ThreadPoolExecutor(clients) as pool:
+            states = list(pool.map(_get_state, socks))
+    assert all(state["layer"] == "TOOLS" for state in states)
 
 
 def test_page_is_self_contained_uncached_and_unknown_paths_404(screen):

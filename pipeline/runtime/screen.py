@@ -137,6 +137,10 @@ poll();
 
 class _Server(ThreadingHTTPServer):
     daemon_threads = True
+    # The listen backlog: polls that arrive while this thread cannot run (a busy PC, the GIL)
+    # wait in the kernel's queue. The default 5 drops the SYNs beyond it, which then wait for
+    # the client's retransmit (1 s, then 3 s) or time out: a stale screen for nothing.
+    request_queue_size = 128
 
     def __init__(self, address: tuple[str, int], screen: Screen):
         self.screen = screen
