@@ -257,10 +257,10 @@ def soak(bundle_path: Path, duration: float, sample_s: float, warmup_s: float, w
                     start_index, lag, next_window = len(runtime.stats.frame_ms), [], next_window + window_s
             samples.append((runtime.now, rss_mb()))  # the last, before close() frees the robot and the rest
         finally:
-            runtime.close()
-            if poller:
+            if poller:  # before the screen closes: a poll then would fail for the shutdown, not the screen
                 poller.halt.set()
-                poller.join(timeout=2)
+                poller.join()  # at most one poll away: urlopen's timeout bounds it
+            runtime.close()
         wall = time.monotonic() - wall0
     entries = [json.loads(line) for line in log_path.read_text().splitlines()]
     transcript_mb = log_path.stat().st_size / 2**20
