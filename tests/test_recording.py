@@ -11,6 +11,7 @@ import subprocess
 import sys
 import warnings
 from collections import Counter
+from types import SimpleNamespace
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,7 @@ from pipeline.recording.reader import read_recording
 from pipeline.recording.recover import recover
 from pipeline.recording.scan import scan
 from pipeline.recording.stats import stamp_quality, summarize
+import pipeline.recording.writer as writer_module
 from pipeline.recording.writer import RecordingWriter
 
 BIN = Path(sys.executable).parent
@@ -121,6 +123,31 @@ def test_writer_refuses_a_site_the_layout_lacks(tmp_path: Path) -> None:
     with RecordingWriter(tmp_path / "a.mcap", load_layout("technaid-5"), {"subject": "X"}) as w, \
             pytest.raises(UserError, match="'ankle'"):
         w.write(Batch(imu=(ImuBatch("ankle", stamp, stamp, acc=np.zeros((1, 3))),)))
+
+
+def test_a_killed_live_writer_keeps_every_frame_older_than_a_second(tmp_path: Path, monkeypatch) -> None:
+    """Two frames a read, each read 0.1 s after its last frame (the longest a live read waits),
+    and ``tick`` after it, as the recorder does: what is on disk just before each read's write
+    (where a kill would cut) holds every frame stamped a second or more before. The wall clock
+    is the test's, so this holds however fast the machine is."""
+    layout = load_layout("technaid-5")
+    imu, _ = make_frames(layout, 100, seed=4)  # 4 s at 25 Hz
+    stamp = imu["torso"].stamp_ns
+    batches = recording_batches(imu, make_uwb(int(stamp[0]), int(stamp[-1]), seed=4), (), batch_frames=2)
+    wall = {"ns": 0}
+    monkeypatch.setattr(writer_module, "time", SimpleNamespace(monotonic_ns=lambda: wall["ns"]))
+    with RecordingWriter(tmp_path / "live.mcap", layout, {"subject": "K"}) as w:
+        for k, batch in enumerate(batches):
+            now = int(batch.imu[0].stamp_ns[-1]) + 100_000_000
+            wall["ns"] = now - int(stamp[0])
+            shutil.copyfile(w.path, tmp_path / f"cut{k}.mcap")
+            recover(tmp_path / f"cut{k}.mcap", tmp_path / f"kept{k}.mcap")
+            kept = read_recording(tmp_path / f"kept{k}.mcap").imu
+            got = len(kept["torso"]) if kept else 0
+            due = int((stamp <= now - 1_000_000_000).sum())
+            assert got >= due, f"read {k}: a kill keeps {got} frames, {due} are a second old"
+            w.write(batch)
+            w.tick()
 
 
 def test_writer_flushes_while_open(tmp_path: Path) -> None:

@@ -1,10 +1,13 @@
 """Streaming MCAP writer: append-only, flushed at least every second, never overwrites.
 
 Frames of all sites that share a device stamp stay in one chunk, so a reader of a
-truncated file never sees half a frame. A chunk is closed when a second of wall clock or
-of recorded time has passed since the last one, whichever comes first: a killed recorder
-loses at most the last second. A prompted step's annotation is flushed as soon as it is
-written; a source's own annotations (the simulator's ground truth) ride with its frames.
+truncated file never sees half a frame. A chunk is closed when a second of recorded time
+has passed since the last one or, live (``wall_clock``), half a second of wall clock,
+whichever comes first. A killed live recorder so keeps every frame older than a second: a
+frame waits half a second for its chunk, at most a read interval (<= 0.1 s) for the check,
+and however long it took to reach the writer (tens of ms on a busy machine). A prompted
+step's annotation is flushed as soon as it is written; a source's own annotations (the
+simulator's ground truth) ride with its frames.
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ from pipeline.layout import Layout
 from pipeline.recording import schemas as S
 
 SESSION_METADATA = "hri.session"
-FLUSH_NS = 1_000_000_000
+FLUSH_NS = 1_000_000_000  # of recorded time: the same input gives the same bytes
+LIVE_FLUSH_NS = 500_000_000  # of wall clock, live: half the promised second, the rest is reading
 UWB_FRAME = "cell"
 #: No attachment index: hri writes no attachments, and an empty index group would leave a
 #: SummaryOffset pointing at nothing, which MCAP checkers (``mcap doctor``) report as an error.
@@ -168,10 +172,10 @@ class RecordingWriter:
             self._last_flush_stamp = stamp
 
     def _wall_due(self) -> bool:
-        return self.wall_clock and time.monotonic_ns() - self._last_flush_wall >= FLUSH_NS
+        return self.wall_clock and time.monotonic_ns() - self._last_flush_wall >= LIVE_FLUSH_NS
 
     def tick(self) -> None:
-        """Between reads: flush what waits if a second of wall clock has passed.
+        """Between reads: flush what waits if half a second of wall clock has passed.
 
         Without it a live source that stalls would keep its last frames in memory. Files
         written with ``wall_clock=False`` (simulated and replayed sessions) depend on the

@@ -38,10 +38,11 @@ pytestmark = pytest.mark.faults
 
 SUBJECT, SEED = "A", 7
 RATE_HZ = 25
-#: Writer's bound: a chunk is closed once a second of wall clock has passed since the last one.
+#: The writer's promise: a killed recorder keeps every frame older than this (it closes a live
+#: chunk every half second of wall clock; the rest is for reading, on a busy machine too).
 LOSS_S = 1.0
-#: Scheduling slack on top: the recorder ticks after each source read (<= 0.1 s apart,
-#: 0.04 s at 25 Hz) and shares two CPUs with the other runs of this module.
+#: How far behind the wall clock the recorder may have read when a signal stops it: reads are
+#: <= 0.1 s apart (0.04 s at 25 Hz), and the machine may be busy.
 SLACK_S = 0.3
 
 # Runs the real CLI; HRI_TEST_TAP logs SimSource's connect and every batch it returns;
@@ -225,8 +226,8 @@ def test_sigkill_at_random_points_loses_at_most_the_last_second(tmp_path, protoc
     """Four real-time recordings SIGKILLed at seeded random moments (1.5-9 s into a 10 s session):
     each killed file is rebuilt by ``hri recordings recover`` into a file that reads strictly; its
     frames are exactly the first N the source emitted (stamps, link times, quat, gyr, acc, UWB;
-    whole frames at every site), its stamps those of the offline reference, and nothing older
-    than LOSS_S + SLACK_S of recorded time before the kill is missing."""
+    whole frames at every site), its stamps those of the offline reference, and no frame stamped
+    more than LOSS_S before the kill is missing, read by the recorder or not."""
     kill_after = np.sort(np.random.default_rng(20261216).uniform(1.5, 9.0, 4))
     runs = [(tmp_path / f"kill{i}.mcap", tmp_path / f"kill{i}.tap") for i in range(len(kill_after))]
     procs = [_spawn(*_record_args(protocol, out), cwd=tmp_path, HRI_TEST_TAP=str(tap)) for out, tap in runs]
@@ -258,13 +259,14 @@ def test_sigkill_at_random_points_loses_at_most_the_last_second(tmp_path, protoc
         rec = _read_strict(out.with_suffix(".fixed.mcap"))
         tap = _read_tap(tap_path)
         n = _frames(rec)
-        # The source's clock is the wall clock since connect: what it had emitted by the kill.
-        source_at_kill = tap.start_ns + killed[p.pid] - tap.wall0_ns
-        last = int(rec.imu["torso"].stamp_ns[-1]) if n else tap.start_ns
-        lost_s = (source_at_kill - last) / 1e9
-        assert 0 <= lost_s <= LOSS_S + SLACK_S, f"{where}: lost the last {lost_s:.3f} s ({n} frames kept)"
         _assert_prefix(rec, tap.imu, n, uwb=(tap.uwb_stamp, tap.uwb_pos))
         _assert_prefix(rec, reference.imu, n, quantities=("stamp_ns", "log_ns"))
+        # The source's clock is the wall clock since connect (read just before the kill, so this
+        # asks a little less than the promise, never more); the first frame missing is the
+        # reference's next one, whether the recorder had read it or not.
+        source_at_kill = tap.start_ns + killed[p.pid] - tap.wall0_ns
+        missing_s = (source_at_kill - int(reference.imu["torso"].stamp_ns[n])) / 1e9
+        assert missing_s <= LOSS_S, f"{where}: lost a frame {missing_s:.3f} s old at the kill ({n} frames kept)"
         labels = [a.label for a in _step_annotations(rec)]
         assert labels == [s.label for s in load_protocol(protocol).steps[:len(labels)]], where
 
