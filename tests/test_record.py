@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import yaml
 from conftest import write_recording
@@ -28,6 +29,16 @@ def _hri(*args, cwd, **kw):
                             stderr=subprocess.PIPE, text=True, **kw)
 
 
+def _wait_recording(p: subprocess.Popen, folder: Path) -> None:
+    """Until ``hri record`` has opened its file in ``folder``: its signal handlers are set by then,
+    however long the start took."""
+    deadline = time.monotonic() + 120
+    while not any(folder.glob("*.mcap")):
+        assert p.poll() is None, p.communicate()
+        assert time.monotonic() < deadline, "hri record opened no file in 120 s"
+        time.sleep(0.02)
+
+
 def test_replay_source_records_the_protocol_with_an_annotation_per_step(tmp_path):
     src = _source_recording(tmp_path / "src.mcap")
     proto = _protocol(tmp_path / "p.yaml")
@@ -47,7 +58,8 @@ def test_sigint_closes_the_file_with_everything_and_resume_continues(tmp_path):
     src = _source_recording(tmp_path / "src.mcap")
     proto = _protocol(tmp_path / "p.yaml", reps=6)
     p = _hri("record", "-s", "R2", "--source", f"replay:{src}", "-p", str(proto), "--realtime", cwd=tmp_path)
-    time.sleep(4.0)
+    _wait_recording(p, tmp_path / "recordings" / "R2")
+    time.sleep(4.0)  # of recording in real time: past the first step
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=30)
     assert p.returncode == 130, err
@@ -74,7 +86,8 @@ def test_sigterm_also_closes_cleanly(tmp_path):
     src = _source_recording(tmp_path / "src.mcap")
     p = _hri("record", "-s", "R3", "--source", f"replay:{src}", "-p", str(_protocol(tmp_path / "p.yaml")),
              "--realtime", cwd=tmp_path)
-    time.sleep(3.0)
+    _wait_recording(p, tmp_path / "recordings" / "R3")
+    time.sleep(1.0)
     p.send_signal(signal.SIGTERM)
     out, err = p.communicate(timeout=30)
     assert p.returncode == 143, err

@@ -351,22 +351,20 @@ def test_bad_library_file_is_a_user_error(tmp_path):
         load_library(tmp_path / "missing.yaml")
 
 
-# -- speed -------------------------------------------------------------------------------------------
+# -- a whole session ---------------------------------------------------------------------------------
 
 
-def test_full_protocol_generates_in_well_under_15_s():
+def test_full_protocol_drops_about_two_frames_in_a_thousand():
+    """Over a whole session the simulated Bluetooth link loses frames at its spec'd rate.
+    How fast the session is generated is bench/record.py's to measure."""
     protocol = load_protocol("full")
     source = SimSource("E")
     source.connect()
     frames = 0
-    t0 = time.perf_counter()
     for step in protocol.steps:
         start = source.now_ns()
         source.cue(step)
         batch = source.read(until_ns=start + step.duration_ns)
         frames += len(batch.imu[0]) if batch.imu else 0
-    elapsed = time.perf_counter() - t0
     expected = protocol.duration_s * 25
-    print(f"full protocol ({protocol.duration_s / 60:.1f} min): {elapsed:.2f} s for {frames} frames")
-    assert elapsed < 15.0
     assert 0.0005 < 1 - frames / expected < 0.005  # about 0.2 % of the frames dropped

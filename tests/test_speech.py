@@ -16,12 +16,11 @@ def test_speaks_through_espeak_ng_on_path(tmp_path, monkeypatch):
     s = Speaker()
     assert s.available
     s.say("Perform SG3.")
-    for _ in range(100):
-        if log.exists():
-            break
+    said = lambda: log.read_text() if log.exists() else ""  # noqa: E731
+    deadline = time.monotonic() + 30  # the engine runs in the background: wait for its whole line
+    while "Perform SG3." not in said() and time.monotonic() < deadline:
         time.sleep(0.02)
-    time.sleep(0.05)
-    assert "Perform SG3." in log.read_text() and "-v en" in log.read_text()
+    assert "Perform SG3." in said() and "-v en" in said()
 
 
 def test_disabled_or_missing_engine_is_silent(tmp_path, monkeypatch):

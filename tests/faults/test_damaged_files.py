@@ -42,7 +42,7 @@ pytestmark = pytest.mark.faults
 MAGIC = b"\x89MCAP0\r\n"
 OP_CHUNK, OP_METADATA, OP_FOOTER = 0x06, 0x0C, 0x02
 QUANTITIES = ("stamp_ns", "log_ns", "quat", "gyr", "acc", "mag")
-READ_BUDGET_S = 0.5  # one read of a ~10 s recording takes a few ms
+READ_BUDGET_S = 0.5  # of CPU: one read of a ~10 s recording takes a few ms (wall time is the load's)
 DEADLINE_S = 5.0  # past this a read counts as hung and is interrupted
 FUZZ = settings(derandomize=True, database=None, deadline=None, print_blob=False,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -159,13 +159,13 @@ def timed_read(path: Path, strict: bool) -> tuple[Recording | UserError, list[st
     """``read_recording`` within the budget: (the recording or its UserError, warnings)."""
     with warnings.catch_warnings(record=True) as caught, deadline(DEADLINE_S):
         warnings.simplefilter("always")
-        began = time.perf_counter()
+        began = time.thread_time()
         try:
             out: Recording | UserError = read_recording(path, strict=strict)
         except UserError as exc:
             out = exc
-        elapsed = time.perf_counter() - began
-    assert elapsed < READ_BUDGET_S, f"read took {elapsed:.3f} s"
+        elapsed = time.thread_time() - began
+    assert elapsed < READ_BUDGET_S, f"read took {elapsed:.3f} s of CPU"
     return out, [str(w.message) for w in caught]
 
 
