@@ -54,12 +54,15 @@ def invoke_hri(*args: str | os.PathLike, cwd: str | os.PathLike | None = None,
     import io
 
     from cli.app import main
+    from cli.common import console, err_console
 
     out, err = io.StringIO(), io.StringIO()
     with pytest.MonkeyPatch.context() as mp:
         mp.delenv("HRI_WORKSPACE", raising=False)
         for key, value in {"COLUMNS": "200", "NO_COLOR": "1", **(env or {})}.items():
             mp.setenv(key, value)
+        for shared in (console, err_console):  # made at import, they read COLUMNS then: as wide as run_hri's
+            mp.setattr(shared, "width", 200)
         if cwd is not None:
             mp.chdir(cwd)
         mp.setattr(sys, "argv", ["hri", *map(str, args)])
