@@ -17,9 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import datasets
+from pipeline.artifacts import dataset_path
 from pipeline.bundle import export
 from pipeline.bundle.load import load
 from pipeline.training import TrainParams, fit_head, labels, select
+from pipeline.workspace import Workspace
 
 
 def _times_us(call, rows: np.ndarray, calls: int) -> np.ndarray:
@@ -39,7 +41,7 @@ def main() -> None:
     parser.add_argument("workspace", type=Path, nargs="?", default=Path("."))
     parser.add_argument("--calls", type=int, default=3000, help="single-sample calls per path")
     args = parser.parse_args()
-    ds = {k: datasets.load(args.workspace / "artifacts" / "datasets" / f"{k}.parquet") for k in ("sg", "dg")}
+    ds = {k: datasets.load(dataset_path(Workspace(args.workspace), k)) for k in ("sg", "dg")}
     info = {"layout": ds["sg"].meta["layout"], "feature_spec": ds["sg"].meta["spec"]}
     test = {k: ds[k].x[~select(ds[k], ["A", "B"])] for k in ds}
     print(f"batch-1 latency over {args.calls} calls per path, µs (p50 / p99)")

@@ -14,13 +14,15 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import datasets
+from pipeline.artifacts import dataset_path
 from pipeline.training import BASELINES, METHODS, TrainParams, fit_head, labels, select
+from pipeline.workspace import Workspace
 
 
 def main() -> None:
     ws = Path(sys.argv[1] if len(sys.argv) > 1 else ".")
     for kind in ("sg", "dg"):
-        ds = datasets.load(ws / "artifacts" / "datasets" / f"{kind}.parquet")
+        ds = datasets.load(dataset_path(Workspace(ws), kind))
         train = select(ds, ["A", "B"], "odd")
         test = ~select(ds, ["A", "B"])
         for method in METHODS + BASELINES[kind]:

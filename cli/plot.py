@@ -66,6 +66,7 @@ def dg(
     Example: hri plot dg --label DG2 --subject A
     """
     from pipeline import datasets
+    from pipeline.artifacts import dataset_path
     from pipeline.errors import UserError
     from pipeline.features.arm import arm_vectors
     from pipeline.features.resample import resample
@@ -74,7 +75,7 @@ def dg(
     from pipeline.plots.gestures import dg_figure
 
     ws = workspace()
-    ds = datasets.load(dataset or ws.artifacts / "datasets" / "dg.parquet")
+    ds = datasets.load(dataset or dataset_path(ws, "dg"))
     rows = [i for i, (lb, s) in enumerate(zip(ds.columns["label"], ds.columns["subject"]))
             if lb == label and (subject is None or s == subject)]
     if not rows:
