@@ -70,19 +70,21 @@ def over_seeds(runs: list[dict[str, dict]], groups: dict[str, list[str]]) -> dic
     """One model's leave-subject-out cells from each seed's run: pooled accuracy and each group's
     mean per subject as mean +- sd over seeds, the worst subject (by its mean over seeds), and the
     per-sample cost as median and range over the runs."""
-    pooled, by_group, costs = [], {g: [] for g in groups}, []
+    pooled, by_group, fits, costs = [], {g: [] for g in groups}, [], []
     for cells in runs:
         n = sum(c["n"] for c in cells.values())
         pooled.append(sum(round(c["accuracy"] * c["n"]) for c in cells.values()) / n)
         for g, members in groups.items():
             by_group[g].append(np.mean([cells[s]["accuracy"] for s in members if s in cells]))
-        costs.append(timing(cells)[1])
+        fit_s, ms = timing(cells)
+        fits.append(fit_s)
+        costs.append(ms)
     per_subject = {s: _spread([cells[s]["accuracy"] for cells in runs]) for s in runs[0]}
     worst = min(per_subject, key=lambda s: per_subject[s]["mean"])
     return {"pooled": _spread(pooled), "groups": {g: _spread(v) for g, v in by_group.items()},
             "worst": {"subject": worst, **per_subject[worst]}, "per_subject": per_subject,
             "per_sample_ms": _spread(costs), "n": sum(c["n"] for c in runs[0].values()),
-            "fit_s": _spread([timing(cells)[0] for cells in runs])}
+            "fit_s": _spread(fits)}
 
 
 def loso(ws: Path, kind: str, seeds: list[int], *args: str) -> list[dict]:
