@@ -2,7 +2,7 @@
 
 Each head becomes a graph from float32 ``<kind>_features`` (n, d) to float32
 ``<kind>_probabilities`` (n, k): the [-1, 1] scaling (eq. 14-15) as Mul and Add, then the
-network through torch's exporter (softmax included) or the stored skl2onnx SVM graph (its
+network written node by node (:mod:`pipeline.bundle.networks`, softmax included) or the stored skl2onnx SVM graph (its
 probability tensor; libsvm's vote output is dropped: the decision rule is the argmax of the
 probabilities, offline and live). Before the bundle is written, ONNX Runtime's outputs, run
 as the runtime runs them, are compared with the heads' own (torch, or the SVM as converted
@@ -11,11 +11,7 @@ right after fitting, see :func:`pipeline.models.svm.GestureSVM.to_onnx`) on held
 
 from __future__ import annotations
 
-import contextlib
-import copy
-import logging
-import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -26,7 +22,7 @@ from pipeline.bundle import manifest as mf
 from pipeline.errors import UserError
 from pipeline.training import Head
 
-#: The ai.onnx opset of every head graph (torch's exporter and skl2onnx both produce it).
+#: The ai.onnx opset of every head graph (skl2onnx produces it; the torch heads are written in it).
 OPSET = 21
 #: Largest allowed difference between a bundle's probabilities and its heads' own.
 PARITY_TOLERANCE = 1e-5
@@ -45,44 +41,12 @@ def _scaling(head: Head, dtype: type = np.float32) -> tuple[np.ndarray, np.ndarr
 
 
 def _torch_graph(head: Head) -> onnx.ModelProto:
-    """A torch head (its ``model.network_``: scaled features to logits) with the scaling and a softmax."""
-    import torch
+    """A torch head (its ``model.network_``: scaled features to logits) with the scaling and a softmax,
+    float64 inside as trained (float32 logits alone drift by ~1e-5 in probability)."""
+    from pipeline.bundle.networks import probabilities_graph
 
     scale, shift = _scaling(head, np.float64)
-
-    class Scaled(torch.nn.Module):
-        def __init__(self) -> None:
-            super().__init__()
-            self.register_buffer("scale", torch.from_numpy(scale))
-            self.register_buffer("shift", torch.from_numpy(shift))
-            self.net = copy.deepcopy(head.model.network_)
-
-        def forward(self, x: torch.Tensor) -> torch.Tensor:
-            # float64 inside, as trained: float32 logits alone drift by ~1e-5 in probability
-            return torch.softmax(self.net(x.double() * self.scale + self.shift), dim=1).float()
-
-    module = Scaled().eval()
-    example = torch.zeros(2, len(scale), dtype=torch.float32)
-    with warnings.catch_warnings(), _quiet_torch():
-        warnings.simplefilter("ignore")
-        program = torch.onnx.export(module, (example,), dynamo=True, input_names=["features"],
-                                    output_names=["probabilities"], dynamic_shapes=({0: torch.export.Dim("n")},),
-                                    opset_version=OPSET, external_data=False, verbose=False, report=False)
-    return program.model_proto
-
-
-@contextlib.contextmanager
-def _quiet_torch() -> Iterator[None]:
-    """Silence the exporter's logging (it reports every optimisation pass at WARNING)."""
-    loggers = [logging.getLogger(name) for name in ("torch", "onnxscript")]
-    levels = [log.level for log in loggers]
-    for log in loggers:
-        log.setLevel(logging.ERROR)
-    try:
-        yield
-    finally:
-        for log, level in zip(loggers, levels):
-            log.setLevel(level)
+    return probabilities_graph(head.model.network_, scale, shift, OPSET)
 
 
 def _svm_graph(head: Head) -> onnx.ModelProto:
@@ -192,7 +156,7 @@ def producer_versions() -> dict[str, str]:
     import pipeline
 
     out = {"hri": pipeline.__version__, "python": platform.python_version()}
-    for dist in ("numpy", "torch", "scikit-learn", "skl2onnx", "onnx", "onnxruntime", "onnxscript"):
+    for dist in ("numpy", "torch", "scikit-learn", "skl2onnx", "onnx", "onnxruntime"):
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:

@@ -4,7 +4,8 @@ classifiers (``fit(X, y)``, ``predict_proba``, ``predict``, ``classes_``, ``fit_
 A DG vector is frame-major (``pipeline.features.resample.flatten``): eta frames of
 ``channels`` values. The network (:attr:`GestureCNN.network_`) takes those flat, already
 range-scaled vectors (n, eta * channels) in float64 and returns logits (n, k); the reshape to
-a series happens inside ``forward``, so the bundle exporter wraps it as it wraps the MLP.
+a series happens inside ``forward``, and :mod:`pipeline.bundle.networks` writes the same
+steps as ONNX nodes, as it writes the MLP.
 Each member of the network is
 
     series (channels, eta), with ``center``:
@@ -32,7 +33,7 @@ per-channel offset ``offset`` and white noise ``noise``. Validation samples are 
 
 Training runs in float32 with Conv1d and BatchNorm (faster). The fitted network is float64
 like the MLP's and has no Conv node (ONNX Runtime has no float64 Conv): each member is folded
-into a :class:`_Folded` of matmuls over stacked time windows, BatchNorm merged into the
+into a :class:`Folded` of matmuls over stacked time windows, BatchNorm merged into the
 weights, so the exported graph agrees with :meth:`GestureCNN.predict_proba` to ~1e-12.
 ``fit`` uses deterministic algorithms, ``threads`` intra-op threads, a local generator for
 the splits, shuffling and augmentation, and a forked, seeded global RNG for the initial
@@ -89,7 +90,7 @@ class _Member(nn.Module):
         return self.forward_series(self.series(x))
 
 
-class _Folded(nn.Module):
+class Folded(nn.Module):
     """A trained :class:`_Member` for inference, in float64 and with no Conv or BatchNorm node:
     each convolution (its BatchNorm folded in) is a matmul over the stacked, zero-padded time
     windows of the time-major (n, eta, width) series. ONNX Runtime has no float64 Conv; MatMul,
@@ -114,7 +115,7 @@ class _Folded(nn.Module):
             self.register_buffer("edge", torch.zeros(channels, eta * filters, dtype=torch.float64))
 
     @classmethod
-    def of(cls, member: _Member, kernel: int, pool: int) -> _Folded:
+    def of(cls, member: _Member, kernel: int, pool: int) -> Folded:
         convs = [m for m in member.features if isinstance(m, nn.Conv1d)]
         norms = [m for m in member.features if isinstance(m, nn.BatchNorm1d)]
         c, eta, filters = member.channels, member.eta, convs[0].out_channels
@@ -156,7 +157,7 @@ class _Folded(nn.Module):
         return self.out(torch.cat([h.mean(dim=1), h.amax(dim=1)], dim=1))
 
 
-class _Ensemble(nn.Module):
+class Ensemble(nn.Module):
     """The mean of the members' logits."""
 
     def __init__(self, members: list[nn.Module]) -> None:
@@ -320,11 +321,11 @@ class GestureCNN(TorchClassifier):
             torch.manual_seed(self.seed)
             for i in range(self.ensemble):
                 net, history, epochs, best_epoch = self._train_member(series, codes, self.seed + i)
-                members.append(_Folded.of(net.eval(), self.kernel, self.pool))
+                members.append(Folded.of(net.eval(), self.kernel, self.pool))
                 self.history_.append(history)
                 self.best_iter_.append(best_epoch)
                 self.n_iter_ += epochs
-        self.network_ = _Ensemble(members).eval()
+        self.network_ = Ensemble(members).eval()
         self.fit_seconds_ = time.perf_counter() - start
         return self
 
@@ -337,7 +338,7 @@ class GestureCNN(TorchClassifier):
             n_features = int(state["n_features_in"])
             eta = self._eta(n_features)
             with torch.random.fork_rng(devices=[]):  # the initial values are overwritten
-                net = _Ensemble([_Folded(self.channels, eta, len(classes), self.filters, self.kernel, self.layers,
+                net = Ensemble([Folded(self.channels, eta, len(classes), self.filters, self.kernel, self.layers,
                                          self.center, self.pool) for _ in range(self.ensemble)])
             net.load_state_dict(state["network"])
             history = [{"train": list(h["train"]), "validation": list(h["validation"])} for h in state["history"]]
