@@ -34,7 +34,10 @@ PARTIAL_LAYOUT = {
 
 def run_hri(*args: str | os.PathLike, cwd: str | os.PathLike | None = None, env: dict[str, str] | None = None,
             timeout: float = 60) -> tuple[int, str, str]:
-    """Run ``python -m cli.app ARGS`` as a user would run ``hri``; (returncode, stdout, stderr)."""
+    """Run ``python -m cli.app ARGS`` in a new process, as a user runs ``hri``; (returncode, stdout, stderr).
+
+    For what only a process shows (its start-up, its exit status); every other command test uses
+    :func:`invoke_hri`, which skips the second or more of Python and import start-up per run."""
     full_env = {k: v for k, v in os.environ.items() if k != "HRI_WORKSPACE"}
     full_env.update({"COLUMNS": "200", "NO_COLOR": "1", "PYTHONPATH": str(ROOT)})
     full_env.update(env or {})
@@ -47,8 +50,8 @@ def invoke_hri(*args: str | os.PathLike, cwd: str | os.PathLike | None = None,
                env: dict[str, str] | None = None) -> tuple[int, str, str]:
     """``hri ARGS`` through ``cli.app.main`` in this process; what ``run_hri`` returns.
 
-    For tests of parsing, help and one-line user errors, which would otherwise pay a Python and
-    import start-up per case. ``run_hri`` stays the user's view: exit status, no traceback.
+    The same ``main`` a process runs: a user error is one stderr line and exit 1, and anything
+    else it raises fails the test, as a traceback would fail the user.
     """
     import contextlib
     import io
@@ -137,7 +140,7 @@ def _build_gestures(root: Path) -> None:
         {"composed": {"sequences": [["DG1", "SG2"], ["DG3", "SG7"]], "repetitions": 4, "step_s": 12}}]})
     for subject in ("A", "B", "C"):
         simulate(root / "recordings" / subject / "20260105T090000Z.mcap", subject, proto)
-    code, _, err = run_hri("dataset", "build", "--subjects", "A,B,C", "--segmentation", "oracle", cwd=root, timeout=120)
+    code, _, err = invoke_hri("dataset", "build", "--subjects", "A,B,C", "--segmentation", "oracle", cwd=root)
     assert code == 0, err
 
 
@@ -155,7 +158,7 @@ def trained_workspace(gesture_workspace, tmp_path_factory) -> Path:
 
     def build(root: Path) -> None:
         shutil.copytree(gesture_workspace, root, dirs_exist_ok=True)
-        code, _, err = run_hri("train", "--subjects", "A,B", cwd=root, timeout=180)
+        code, _, err = invoke_hri("train", "--subjects", "A,B", cwd=root)
         assert code == 0, err
 
     return built_once(tmp_path_factory, "trained", build)
@@ -175,7 +178,7 @@ def deploy_workspace(gesture_workspace, tmp_path_factory) -> Path:
                       "--calibration", "artifacts/calibration/experts.json"),
                      ("train", "--subjects", "A,B", "--model", "mlp"),
                      ("export",)):
-            code, _, err = run_hri(*args, cwd=root, timeout=300)
+            code, _, err = invoke_hri(*args, cwd=root)
             assert code == 0, f"hri {' '.join(args)}: {err}"
 
     return built_once(tmp_path_factory, "deploy", build)

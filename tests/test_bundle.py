@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import onnx
 import pytest
-from conftest import FLOAT32_ROUNDING, ROOT, invoke_hri, run_hri
+from conftest import FLOAT32_ROUNDING, ROOT, invoke_hri
 
 from pipeline import datasets
 from pipeline.bundle import export
@@ -24,7 +24,7 @@ from pipeline.training import labels
 def ws(trained_workspace, tmp_path_factory):
     root = tmp_path_factory.mktemp("bundle") / "ws"
     shutil.copytree(trained_workspace, root)
-    code, out, err = run_hri("export", cwd=root, timeout=180)
+    code, out, err = invoke_hri("export", cwd=root)
     assert code == 0, err
     assert out.strip().splitlines()[-1].endswith("hri-1.0.0.onnx")
     return root
@@ -84,7 +84,7 @@ def test_runtime_gives_the_heads_probabilities_and_decisions(ws, bundle_path):
 
 def test_versions_bump_and_nothing_is_overwritten(ws):
     before = sha256_file(ws / "artifacts/bundles/hri-1.0.0.onnx")
-    code, out, err = run_hri("export", "--model", "svm", cwd=ws, timeout=180)
+    code, out, err = invoke_hri("export", "--model", "svm", cwd=ws)
     assert code == 0, err
     assert out.strip().endswith("hri-1.0.1.onnx") and read_manifest(ws / "artifacts/bundles/hri-1.0.1.onnx")["heads"]["sg"]["method"] == "svm"
     code, _, err = invoke_hri("export", "--version", "1.0.0", cwd=ws)
@@ -100,12 +100,12 @@ def test_versions_bump_and_nothing_is_overwritten(ws):
 
 
 def test_inspect_and_verify(ws, bundle_path):
-    code, out, err = run_hri("bundle", "inspect", bundle_path, cwd=ws)
+    code, out, err = invoke_hri("bundle", "inspect", bundle_path, cwd=ws)
     assert code == 0, err
     assert "hri bundle 1.0.0" in out and "SG1" in out and "technaid-5" in out and "eta' = 42" in out
-    code, out, err = run_hri("bundle", "inspect", bundle_path, "--json", cwd=ws)
+    code, out, err = invoke_hri("bundle", "inspect", bundle_path, "--json", cwd=ws)
     assert code == 0 and json.loads(out) == read_manifest(bundle_path)
-    code, out, err = run_hri("bundle", "verify", bundle_path, cwd=ws)
+    code, out, err = invoke_hri("bundle", "verify", bundle_path, cwd=ws)
     assert code == 0 and "ok" in out and "content hash matches" in out, err
 
 
@@ -132,7 +132,7 @@ def test_a_changed_byte_anywhere_is_refused(bundle_path, tmp_path):
         path.write_bytes(bytes(broken))
         with pytest.raises(UserError, match=r"flip-\d+\.onnx"):
             load(path).verify()
-    code, _, err = run_hri("bundle", "verify", tmp_path / f"flip-{weights_at}.onnx")
+    code, _, err = invoke_hri("bundle", "verify", tmp_path / f"flip-{weights_at}.onnx")
     assert code == 1 and "content hash mismatch" in err and len(err.strip().splitlines()) == 1
 
 

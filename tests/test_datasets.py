@@ -4,7 +4,7 @@ import hashlib
 
 import numpy as np
 import pytest
-from conftest import invoke_hri, run_hri, simulate
+from conftest import invoke_hri, simulate
 
 from pipeline import datasets
 from pipeline.errors import UserError
@@ -79,26 +79,26 @@ def test_motion_segmentation_finds_most_gestures(ws):
 
 def test_cli_pooled_calibration_segments_everyone(ws):
     """The paper's protocol: thresholds from the experts' calibration, no calibration of C."""
-    code, out, err = run_hri("calibrate", "--subject", "experts", "--from", "A", "--generations", "5", cwd=ws, timeout=120)
+    code, out, err = invoke_hri("calibrate", "--subject", "experts", "--from", "A", "--generations", "5", cwd=ws)
     assert code == 0, err
     cal = ws / "artifacts/calibration/experts.json"
-    code, out, err = run_hri("dataset", "build", "--subjects", "A,C", "--segmentation", "motion", "--calibration", cal,
-                             cwd=ws, timeout=120)
+    code, out, err = invoke_hri("dataset", "build", "--subjects", "A,C", "--segmentation", "motion", "--calibration", cal,
+                             cwd=ws)
     assert code == 0, err
     sg = datasets.load(ws / "artifacts/datasets/sg.parquet")
     assert sg.meta["mode"] == "motion" and set(sg.columns["calibration"]) == {"experts"}
     assert set(sg.columns["subject"]) == {"A", "C"} and not (ws / "artifacts/calibration/C.json").exists()
-    code, _, err = run_hri("calibrate", "--subject", "x", "--from", "A", "--recording", cal, cwd=ws)
+    code, _, err = invoke_hri("calibrate", "--subject", "x", "--from", "A", "--recording", cal, cwd=ws)
     assert code == 1 and "not both" in err
 
 
 def test_cli_build_info_and_plot(ws):
-    code, out, err = run_hri("dataset", "build", "--subjects", "A,C", "--segmentation", "oracle", cwd=ws, timeout=120)
+    code, out, err = invoke_hri("dataset", "build", "--subjects", "A,C", "--segmentation", "oracle", cwd=ws)
     assert code == 0, err
     assert (ws / "artifacts/datasets/sg.parquet").exists() and (ws / "artifacts/datasets/dg.parquet").exists()
-    code, out, err = run_hri("dataset", "info", cwd=ws)
+    code, out, err = invoke_hri("dataset", "info", cwd=ws)
     assert code == 0 and "SG8" in out and "DG4" in out, err
-    code, out, err = run_hri("plot", "dg", "--label", "DG2", "--subject", "C", cwd=ws)
+    code, out, err = invoke_hri("plot", "dg", "--label", "DG2", "--subject", "C", cwd=ws)
     assert code == 0 and (ws / "artifacts/plots/DG2.png").stat().st_size > 1000, err
 
 
@@ -117,7 +117,7 @@ def test_foreign_and_corrupt_datasets_are_refused(tmp_path, ws):
 
 
 def test_subject_without_gesture_recordings_and_dg_without_truth(ws, tmp_path):
-    code, _, err = run_hri("dataset", "build", "--subjects", "Q", "--segmentation", "oracle", cwd=ws)
+    code, _, err = invoke_hri("dataset", "build", "--subjects", "Q", "--segmentation", "oracle", cwd=ws)
     assert code == 1 and "--protocol gestures" in err
     with pytest.raises(UserError, match="unknown segmentation"):
         datasets.gesture_blocks(_recs(ws)[0], "psychic")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import run_hri
+from conftest import invoke_hri
 
 from pipeline.errors import UserError
 from pipeline.params import DEFAULTS, Params
@@ -45,11 +45,11 @@ def test_train_and_eval_take_their_architecture_from_params(gesture_workspace, t
     ws = tmp_path / "ws"
     shutil.copytree(gesture_workspace, ws)
     (ws / "params.yaml").write_text("train: {dg: {hidden: [7, 5]}, sg: {hidden: 9}}\nsubjects: {train: [A]}\n")
-    code, _, err = run_hri("train", "--model", "mlp", cwd=ws, timeout=180)
+    code, _, err = invoke_hri("train", "--model", "mlp", cwd=ws)
     assert code == 0, err
     record = json.loads((ws / "artifacts/models/training.json").read_text())
     assert record["subjects"] == ["A"] and record["params"]["dg_hidden"] == [7, 5] and record["params"]["sg_hidden"] == [9]
-    code, _, err = run_hri("train", "--subjects", "A,B", "--model", "mlp", cwd=ws, timeout=180)  # the option wins
+    code, _, err = invoke_hri("train", "--subjects", "A,B", "--model", "mlp", cwd=ws)  # the option wins
     assert code == 0 and json.loads((ws / "artifacts/models/training.json").read_text())["subjects"] == ["A", "B"], err
 
 

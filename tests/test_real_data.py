@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import run_hri
+from conftest import invoke_hri
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -122,8 +122,8 @@ def device_workspace(tmp_path_factory) -> Path:
     for s in (1, 2, 3):
         for m in (1, 2):
             device_csv(raw / f"person{s}_take{m}.csv", 10 * s + m)
-    code, out, err = run_hri("--workspace", work, "recordings", "import", *sorted(raw.glob("*.csv")), "--layout", work / "device.yaml",
-                             "--match", r"person(?P<p>\d+)_", "--subject", "P{p:0>2}", cwd=work, timeout=120)
+    code, out, err = invoke_hri("--workspace", work, "recordings", "import", *sorted(raw.glob("*.csv")), "--layout", work / "device.yaml",
+                             "--match", r"person(?P<p>\d+)_", "--subject", "P{p:0>2}", cwd=work)
     assert code == 0, err
     assert "imported 6 tables" in out
     return work
@@ -133,28 +133,28 @@ def test_batch_import_names_recordings_after_their_tables_and_skips_them_on_reru
     made = sorted(p.relative_to(device_workspace / "recordings").as_posix() for p in (device_workspace / "recordings").glob("*/*.mcap"))
     assert made == [f"P0{s}/person{s}_take{m}.mcap" for s in (1, 2, 3) for m in (1, 2)]
     before = {p: p.stat().st_mtime_ns for p in (device_workspace / "recordings").glob("*/*.mcap")}
-    code, out, err = run_hri("--workspace", device_workspace, "recordings", "import", *sorted((device_workspace / "raw").glob("*.csv")),
+    code, out, err = invoke_hri("--workspace", device_workspace, "recordings", "import", *sorted((device_workspace / "raw").glob("*.csv")),
                              "--layout", device_workspace / "device.yaml", "--match", r"person(?P<p>\d+)_", "--subject", "P{p:0>2}",
-                             cwd=device_workspace, timeout=120)
+                             cwd=device_workspace)
     assert code == 0, err
     assert "imported 0 tables" in out and "6 were imported before (skipped)" in out
     assert {p: p.stat().st_mtime_ns for p in before} == before
-    code, _, err = run_hri("--workspace", device_workspace, "recordings", "import", device_workspace / "raw" / "person1_take1.csv",
+    code, _, err = invoke_hri("--workspace", device_workspace, "recordings", "import", device_workspace / "raw" / "person1_take1.csv",
                            "--layout", device_workspace / "device.yaml", "--match", r"nobody(?P<p>\d+)", "--subject", "P{p}")
     assert code != 0 and "does not match the file name" in err and "Traceback" not in err
 
 
 def test_block_count_calibration_order_labels_and_a_dg_only_cnn_bundle(device_workspace: Path) -> None:
     ws = device_workspace
-    code, out, err = run_hri("--workspace", ws, "calibrate", "--subject", "dev", "--from", "P01,P02", "--blocks", str(GESTURES),
-                             "--w-range", "10:60", "--generations", "8", "--population", "30", cwd=ws, timeout=180)
+    code, out, err = invoke_hri("--workspace", ws, "calibrate", "--subject", "dev", "--from", "P01,P02", "--blocks", str(GESTURES),
+                             "--w-range", "10:60", "--generations", "8", "--population", "30", cwd=ws)
     assert code == 0, err
     cal = json.loads((ws / "artifacts" / "calibration" / "dev.json").read_text())
     assert cal["fitness"] == f"block-count:{GESTURES}" and cal["error"] == 0.0 and 10 <= cal["params"]["w"] <= 60
     order = ",".join(f"D{i}" for i in range(1, GESTURES + 1))
-    code, out, err = run_hri("--workspace", ws, "dataset", "build", "--subjects", "P01,P02,P03", "--segmentation", "order",
+    code, out, err = invoke_hri("--workspace", ws, "dataset", "build", "--subjects", "P01,P02,P03", "--segmentation", "order",
                              "--order", order, "--dg", "channels", "--eta", "16", "--calibration", ws / "artifacts" / "calibration" / "dev.json",
-                             cwd=ws, timeout=180)
+                             cwd=ws)
     assert code == 0, err
     assert "6 of 6 recordings were cut into exactly 4" in out
     assert not (ws / "artifacts" / "datasets" / "sg.parquet").exists()
@@ -162,15 +162,15 @@ def test_block_count_calibration_order_labels_and_a_dg_only_cnn_bundle(device_wo
 
     dg = datasets.load(ws / "artifacts" / "datasets" / "dg.parquet")
     assert dg.columns["label"] == [f"D{i}" for i in range(1, GESTURES + 1)] * 6 and dg.x.shape == (24, 16 * 5)  # acc xyz + gyr xz
-    code, out, err = run_hri("--workspace", ws, "train", "--subjects", "P01,P02,P03", "--model", "cnn", cwd=ws, timeout=180)
+    code, out, err = invoke_hri("--workspace", ws, "train", "--subjects", "P01,P02,P03", "--model", "cnn", cwd=ws)
     assert code == 0, err
     assert (ws / "artifacts" / "models" / "dg-cnn.pt").is_file() and not (ws / "artifacts" / "models" / "sg-cnn.pt").exists()
-    code, out, err = run_hri("--workspace", ws, "export", "--model", "cnn", "--version", "1.0.0", cwd=ws, timeout=300)
+    code, out, err = invoke_hri("--workspace", ws, "export", "--model", "cnn", "--version", "1.0.0", cwd=ws)
     assert code == 0, err
     bundle = out.strip().splitlines()[-1]
-    code, out, err = run_hri("--workspace", ws, "bundle", "verify", bundle, cwd=ws, timeout=120)
+    code, out, err = invoke_hri("--workspace", ws, "bundle", "verify", bundle, cwd=ws)
     assert code == 0 and "DG max" in out and "SG" not in out.split("reproduced")[1], err
-    code, out, err = run_hri("--workspace", ws, "bundle", "inspect", bundle, cwd=ws, timeout=120)
+    code, out, err = invoke_hri("--workspace", ws, "bundle", "inspect", bundle, cwd=ws)
     assert code == 0 and "DG head" in out and "SG head" not in out, err
     from pipeline.bundle.load import load
     from pipeline.runtime.recognizer import Recognizer
@@ -180,7 +180,7 @@ def test_block_count_calibration_order_labels_and_a_dg_only_cnn_bundle(device_wo
 
 
 def test_order_labels_need_their_option(device_workspace: Path) -> None:
-    code, _, err = run_hri("--workspace", device_workspace, "dataset", "build", "--subjects", "P01", "--segmentation", "order",
+    code, _, err = invoke_hri("--workspace", device_workspace, "dataset", "build", "--subjects", "P01", "--segmentation", "order",
                            cwd=device_workspace)
     assert code != 0 and "--order" in err and "Traceback" not in err
 

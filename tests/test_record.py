@@ -1,6 +1,5 @@
 """`hri record`: a guided protocol into one file; signals close it cleanly; --resume goes on."""
 
-import os
 import signal
 import subprocess
 import sys
@@ -8,10 +7,11 @@ import time
 from pathlib import Path
 
 import yaml
-from pipeline.recording.synthetic import write_recording
+from conftest import invoke_hri
 
 from pipeline.protocol import STEP_KINDS
 from pipeline.recording.reader import read_recording
+from pipeline.recording.synthetic import write_recording
 
 def _source_recording(path, seconds=30.0):
     """A plain technaid-5 recording to replay as a source."""
@@ -72,9 +72,8 @@ def test_sigint_closes_the_file_with_everything_and_resume_continues(tmp_path):
     last_step_end = max(a.stop_ns for a in rec.annotations)
     assert rec.imu["torso"].stamp_ns[-1] > last_step_end
 
-    p = _hri("record", "-s", "R2", "--source", f"replay:{src}", "-p", str(proto), "--resume", cwd=tmp_path)
-    out, err = p.communicate(timeout=60)
-    assert p.returncode == 0, err
+    code, out, err = invoke_hri("record", "-s", "R2", "--source", f"replay:{src}", "-p", proto, "--resume", cwd=tmp_path)
+    assert code == 0, err
     second = tmp_path / out.strip().splitlines()[-1]
     assert second != first and first.exists()
     rec2 = read_recording(second)
@@ -98,25 +97,23 @@ def test_existing_out_and_bad_subject_are_refused(tmp_path):
     src = _source_recording(tmp_path / "src.mcap")
     for args, needle in [(["-s", "R4", "--out", str(src)], "exists"), (["-s", "../x"], "subject id"),
                          (["-s", "a b"], "subject id"), (["-s", "a/b"], "subject id")]:
-        p = _hri("record", *args, "--source", f"replay:{src}", "-p", "calibration", cwd=tmp_path)
-        out, err = p.communicate(timeout=60)
-        assert p.returncode == 1 and needle in err and len(err.strip().splitlines()) == 1, err
+        code, _, err = invoke_hri("record", *args, "--source", f"replay:{src}", "-p", "calibration", cwd=tmp_path)
+        assert code == 1 and needle in err and len(err.strip().splitlines()) == 1, err
     assert read_recording(src).session["subject"] == "T1"  # untouched
 
 
 def test_resume_without_a_previous_recording_says_so(tmp_path):
-    p = _hri("record", "-s", "R5", "-p", "calibration", "--resume", cwd=tmp_path, env={**os.environ})
-    _, err = p.communicate(timeout=60)
-    assert p.returncode == 1 and "no recording" in err
+    code, _, err = invoke_hri("record", "-s", "R5", "-p", "calibration", "--resume", cwd=tmp_path)
+    assert code == 1 and "no recording" in err
 
 
 def test_simulated_sessions_are_byte_identical_for_the_same_subject_and_seed(tmp_path):
     proto = _protocol(tmp_path / "p.yaml", reps=1)
     paths = {}
     for name, subject, seed in [("a", "C", "3"), ("b", "C", "3"), ("c", "C", "4"), ("d", "D", "3")]:
-        p = _hri("record", "-s", subject, "-p", str(proto), "--seed", seed, "--out", str(tmp_path / f"{name}.mcap"), cwd=tmp_path)
-        _, err = p.communicate(timeout=60)
-        assert p.returncode == 0, err
+        code, _, err = invoke_hri("record", "-s", subject, "-p", str(proto), "--seed", seed, "--out", tmp_path / f"{name}.mcap",
+                                  cwd=tmp_path)
+        assert code == 0, err
         paths[name] = (tmp_path / f"{name}.mcap").read_bytes()
     assert paths["a"] == paths["b"]
     assert paths["a"] != paths["c"] and paths["a"] != paths["d"]

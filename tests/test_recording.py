@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_hri
+from conftest import invoke_hri
 from pipeline.recording.synthetic import (
     T0_NS,
     Written,
@@ -526,10 +526,10 @@ def test_cli_recover_then_info(tmp_path: Path, technaid_file: Written) -> None:
     broken = tmp_path / "broken.mcap"
     data = technaid_file.path.read_bytes()
     broken.write_bytes(data[: len(data) * 3 // 4])
-    code, out, err = run_hri("recordings", "recover", broken, "--out", tmp_path / "fixed.mcap")
+    code, out, err = invoke_hri("recordings", "recover", broken, "--out", tmp_path / "fixed.mcap")
     assert code == 0, err
     assert out.strip().splitlines()[-1] == str(tmp_path / "fixed.mcap") and "damaged" in out
-    code, out, err = run_hri("recordings", "info", tmp_path / "fixed.mcap", "--json")
+    code, out, err = invoke_hri("recordings", "info", tmp_path / "fixed.mcap", "--json")
     assert code == 0, err
     info = json.loads(out)
     assert info["subject"] == "T1" and 0 < info["sites"]["torso"]["frames"] < technaid_file.frames

@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import PRTM_EVENTS, prtm_event, run_hri
+from conftest import PRTM_EVENTS, invoke_hri, prtm_event
 from chromium import dump_dom
 from fake_kst import FakeKstServer
 from hypothesis import given, settings
@@ -348,8 +348,8 @@ def test_the_same_scenario_against_the_kuka_sunrise_protocol(deploy_workspace):
 
 def test_deploy_command_writes_transcript_recording_and_refuses_bad_input(deploy_workspace, tmp_path, partial_file):
     log = tmp_path / "run.jsonl"
-    code, out, err = run_hri("deploy", "--script", SCENARIOS / "bring-tool.yaml", "--robot", "dry", "--screen", "none",
-                             "--log", log, "--record", cwd=deploy_workspace, timeout=300)
+    code, out, err = invoke_hri("deploy", "--script", SCENARIOS / "bring-tool.yaml", "--robot", "dry", "--screen", "none",
+                             "--log", log, "--record", cwd=deploy_workspace)
     assert code == 0, err
     assert "move screwdriver" in out and "gesture to robot command p99" in out
     entries = [json.loads(line) for line in log.read_text().splitlines()]
@@ -365,7 +365,7 @@ def test_deploy_command_writes_transcript_recording_and_refuses_bad_input(deploy
                          (("--gestures", tmp_path / "none.yaml"), "not found"),
                          (("--source", f"replay:{tmp_path / 'missing.mcap'}"), "missing.mcap"),
                          (("--source", f"replay:{partial_file.path}"), "trained on layout 'technaid-5'")]:
-        code, _, err = run_hri("deploy", "--screen", "none", "--duration", "1", *args, cwd=deploy_workspace, timeout=120)
+        code, _, err = invoke_hri("deploy", "--screen", "none", "--duration", "1", *args, cwd=deploy_workspace)
         assert code == 1 and needle in err and "Traceback" not in err, err
 
 

@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import invoke_hri, run_hri, simulate
+from conftest import invoke_hri, simulate
 from pipeline.recording.synthetic import write_recording
 
 from pipeline.errors import UserError
@@ -46,26 +46,26 @@ def test_calibration_is_reproducible_bounded_and_segments_an_expert_well(workspa
 
 
 def test_cli_calibrate_segment_and_plot(workspace):
-    code, out, err = run_hri("calibrate", "-s", "C", "--plot", "--generations", "10", cwd=workspace)
+    code, out, err = invoke_hri("calibrate", "-s", "C", "--plot", "--generations", "10", cwd=workspace)
     assert code == 0, err
     cal = json.loads((workspace / "artifacts/calibration/C.json").read_text())
     assert set(cal["thresholds"]) == {f"{s}.{q}" for s in ("torso", "right_upper_arm", "right_forearm", "left_upper_arm", "left_forearm") for q in ("gyr", "acc")}
     assert cal["params"]["w"] == 20 and cal["params"]["k_s"] == 3.0 and cal["params"]["population"] == 100
     assert len(cal["history"]) == 11 and len(cal["recordings"][0]["sha256"]) == 64
     assert (workspace / "artifacts/calibration/C.png").stat().st_size > 1000
-    code, out, err = run_hri("segment", "-c", "artifacts/calibration/C.json", cwd=workspace)
+    code, out, err = invoke_hri("segment", "-c", "artifacts/calibration/C.json", cwd=workspace)
     assert code == 0, err
     import pandas as pd
 
     table = pd.read_parquet(workspace / "artifacts/segments/C/20260105T090000Z.parquet")
     assert list(table.columns) == ["recording", "start_frame", "stop_frame", "start_s", "stop_s", "detected_stop_s", "kind"]
     assert set(table.kind) == {"static", "dynamic"} and (table.stop_frame > table.start_frame).all()
-    code, out, err = run_hri("plot", "segments", "recordings/C/20260105T090000Z.mcap", cwd=workspace)
+    code, out, err = invoke_hri("plot", "segments", "recordings/C/20260105T090000Z.mcap", cwd=workspace)
     assert code == 0 and (workspace / "artifacts/plots/20260105T090000Z-segments.png").exists(), err
 
 
 def test_cli_table1_writes_markdown_json_and_sweep(workspace):
-    code, out, err = run_hri("eval", "segmentation", "--subjects", "A,C", "--experts", "A", cwd=workspace, timeout=240)
+    code, out, err = invoke_hri("eval", "segmentation", "--subjects", "A,C", "--experts", "A", cwd=workspace)
     assert code == 0, err
     result = json.loads((workspace / "artifacts/reports/segmentation.json").read_text())
     for mode in ("experts", "per_user"):
@@ -119,5 +119,5 @@ def test_bad_calibration_files_are_one_line_errors(tmp_path, workspace):
     for path, needle in [(bad, "not valid JSON"), (wrong, "not a calibration file"), (tmp_path / "none.json", "calibration not found")]:
         code, _, err = invoke_hri("segment", rec, "-c", path, cwd=workspace)
         assert code == 1 and needle in err and len(err.strip().splitlines()) == 1, err
-    code, _, err = run_hri("calibrate", "-s", "Z", cwd=workspace)
+    code, _, err = invoke_hri("calibrate", "-s", "Z", cwd=workspace)
     assert code == 1 and "--protocol segmentation" in err

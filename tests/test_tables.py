@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import invoke_hri, run_hri
+from conftest import invoke_hri
 from pipeline.recording.synthetic import write_recording
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -180,11 +180,11 @@ def test_round_trip_through_the_cli(tmp_path: Path) -> None:
     ann = pd.DataFrame({"start": time[[10, 100]], "stop": time[[60, 250]], "label": ["SG2", "DG1"]})
     ann.to_csv(tmp_path / "labels.csv", index=False)
 
-    code, out, err = run_hri("recordings", "import", "wrist.csv", "--layout", "raw.yaml", "--subject", "S01",
+    code, out, err = invoke_hri("recordings", "import", "wrist.csv", "--layout", "raw.yaml", "--subject", "S01",
                              "--annotations", "labels.csv", "--out", "S01.mcap", cwd=tmp_path)
     assert code == 0, err
     assert "imported 300 frames x 1 sites, 2 annotations" in out and out.strip().endswith("S01.mcap")
-    code, out, err = run_hri("recordings", "export", "S01.mcap", "--out", "back.parquet", "--annotations", "back.csv", cwd=tmp_path)
+    code, out, err = invoke_hri("recordings", "export", "S01.mcap", "--out", "back.parquet", "--annotations", "back.csv", cwd=tmp_path)
     assert code == 0, err
     assert out.strip() == "back.parquet"
     assert_same_table(pd.read_parquet(tmp_path / "back.parquet"), df, layout)

@@ -5,7 +5,7 @@ import shutil
 
 import numpy as np
 import pytest
-from conftest import run_hri
+from conftest import invoke_hri
 
 from pipeline import datasets
 from pipeline.errors import UserError
@@ -38,7 +38,7 @@ def test_train_stores_heads_that_load_and_predict_the_same(ws):
 
 
 def test_eval_table2_and_leave_subject_out(ws):
-    code, out, err = run_hri("eval", "--no-baselines", cwd=ws, timeout=180)
+    code, out, err = invoke_hri("eval", "--no-baselines", cwd=ws)
     assert code == 0, err
     result = json.loads((ws / "artifacts/reports/eval.json").read_text())
     for kind in ("sg", "dg"):
@@ -60,7 +60,7 @@ def test_eval_table2_and_leave_subject_out(ws):
     assert (ws / "artifacts/reports/confusion/eval-sg-mlp.png").stat().st_size > 1000
     records = json.loads((ws / "artifacts/reports/confusion/eval-sg-mlp.json").read_text())
     assert len(records) == sum(result["cells"]["sg"]["mlp"][s]["n"] for s in "ABC")
-    code, out, err = run_hri("eval", "--leave-subject-out", "--no-baselines", cwd=ws, timeout=180)
+    code, out, err = invoke_hri("eval", "--leave-subject-out", "--no-baselines", cwd=ws)
     assert code == 0, err
     loso = json.loads((ws / "artifacts/reports/eval-loso.json").read_text())
     assert loso["mode"] == "leave-subject-out" and set(loso["cells"]["dg"]["mlp"]) == {"A", "B", "C"}
@@ -72,9 +72,9 @@ def test_missing_or_damaged_models_and_datasets_are_one_line_errors(ws, tmp_path
     (tmp_path / "training.json").write_text('{"heads": [{"kind": "sg", "method": "mlp"}]}')
     with pytest.raises(UserError, match="incomplete or damaged"):
         store.load(tmp_path)
-    code, _, err = run_hri("train", cwd=tmp_path)
+    code, _, err = invoke_hri("train", cwd=tmp_path)
     assert code == 1 and "hri dataset build" in err and "Traceback" not in err
-    code, _, err = run_hri("train", "--model", "forest", cwd=ws)
+    code, _, err = invoke_hri("train", "--model", "forest", cwd=ws)
     assert code == 1 and "--model" in err
 
 

@@ -5,7 +5,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import run_hri
+from conftest import invoke_hri
 
 from pipeline import datasets
 from pipeline.errors import UserError
@@ -141,24 +141,24 @@ def test_import_then_leave_one_user_out_through_the_cli(tmp_path):
     x = rng.normal(size=(len(target), 29))
     x[:, 7:] = 60 * target[:, None] + 5 * rng.normal(size=(len(target), 22))  # hand shape gives the class
     path = _write(tmp_path / "sg.h5", x.T, target[None, :].astype(np.int8), user[None, :].astype(np.int8))
-    code, out, err = run_hri("--workspace", tmp_path, "dataset", "import", path, "--variant", "glove", cwd=tmp_path)
+    code, out, err = invoke_hri("--workspace", tmp_path, "dataset", "import", path, "--variant", "glove", cwd=tmp_path)
     assert code == 0 and "72 samples x 22 features of 3 subjects" in out, err
-    code, out, err = run_hri("--workspace", tmp_path, "eval", "--leave-subject-out", "--baselines", cwd=tmp_path, timeout=300)
+    code, out, err = invoke_hri("--workspace", tmp_path, "eval", "--leave-subject-out", "--baselines", cwd=tmp_path)
     assert code == 0, err
     import json
 
     result = json.loads((tmp_path / "artifacts" / "reports" / "eval-loso.json").read_text())
     assert set(result["cells"]) == {"sg"} and set(result["cells"]["sg"]) == {"mlp", "svm", "rf"}
     assert all(c["accuracy"] == 1.0 for c in result["cells"]["sg"]["rf"].values())
-    code, _, err = run_hri("--workspace", tmp_path, "train", "--model", "svm", "--subjects", "U1,U2,U3", cwd=tmp_path, timeout=120)
+    code, _, err = invoke_hri("--workspace", tmp_path, "train", "--model", "svm", "--subjects", "U1,U2,U3", cwd=tmp_path)
     assert code == 0, err
-    code, _, err = run_hri("--workspace", tmp_path, "export", "--model", "svm", cwd=tmp_path, timeout=120)
+    code, _, err = invoke_hri("--workspace", tmp_path, "export", "--model", "svm", cwd=tmp_path)
     assert code != 0 and "imported as feature vectors" in err and "Traceback" not in err
 
 
 def test_import_says_when_an_earlier_dataset_of_the_other_kind_stays(tmp_path):
     (tmp_path / "artifacts" / "datasets").mkdir(parents=True)
     (tmp_path / "artifacts" / "datasets" / "dg.parquet").write_bytes(b"from an earlier build")
-    code, out, err = run_hri("--workspace", tmp_path, "dataset", "import", _write(tmp_path / "sg.h5"), cwd=tmp_path)
+    code, out, err = invoke_hri("--workspace", tmp_path, "dataset", "import", _write(tmp_path / "sg.h5"), cwd=tmp_path)
     assert code == 0, err
     assert "dg.parquet is from an earlier build" in " ".join(out.split())

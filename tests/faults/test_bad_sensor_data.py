@@ -26,7 +26,7 @@ import pytest
 
 pytestmark = pytest.mark.faults
 
-from conftest import run_hri  # noqa: E402
+from conftest import invoke_hri  # noqa: E402
 from pipeline.recording.synthetic import make_frames
 
 from pipeline.frames import Batch, ImuBatch  # noqa: E402
@@ -143,7 +143,7 @@ def test_degenerate_tables_give_findings_not_exceptions(tmp_path):
 
 def import_cli(tmp_path: Path, df: pd.DataFrame, name: str) -> tuple[int, list[str], str]:
     write(df, tmp_path / name)
-    code, out, err = run_hri("recordings", "import", name, "--layout", "technaid-5", "--subject", "S1", "--out", "S1.mcap", cwd=tmp_path)
+    code, out, err = invoke_hri("recordings", "import", name, "--layout", "technaid-5", "--subject", "S1", "--out", "S1.mcap", cwd=tmp_path)
     assert "Traceback" not in out + err
     return code, out.splitlines(), err
 
@@ -159,7 +159,7 @@ def test_import_reports_what_it_imports_anyway(tmp_path):
         line = next(line for line in warnings if f" {kind} {where} at " in line)
         rows = f"line {a + 2} " if a == b else f"lines {a + 2}-{b + 2} "
         assert rows in line and f"t={df['time'][a]:.3f}" in line, line
-    code, info, err = run_hri("recordings", "info", "S1.mcap", "--json", cwd=tmp_path)
+    code, info, err = invoke_hri("recordings", "info", "S1.mcap", "--json", cwd=tmp_path)
     # info counts the gap's 5 frames, and 1 for the 2.5-period step (its rule is 1.5 periods)
     assert code == 0 and {s["dropped"] for s in json.loads(info)["sites"].values()} == {5 + 1}
 

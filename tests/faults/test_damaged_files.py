@@ -16,7 +16,6 @@ import signal
 import struct
 import time
 import warnings
-from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
@@ -24,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import run_hri
+from conftest import invoke_hri
 from pipeline.recording.synthetic import Written
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -403,8 +402,7 @@ def test_info_refuses_files_that_are_not_recordings(tmp_path: Path) -> None:
     cases = foreign_files()
     for name, (content, _why) in cases.items():
         (tmp_path / name).write_bytes(content)
-    with ThreadPoolExecutor(4) as pool:
-        runs = dict(zip(cases, pool.map(lambda n: run_hri("recordings", "info", tmp_path / n, timeout=60), cases)))
+    runs = {name: invoke_hri("recordings", "info", tmp_path / name) for name in cases}
     for name, (content, why) in cases.items():
         path = tmp_path / name
         code, out, err = runs[name]
@@ -432,11 +430,10 @@ def test_cli_on_truncated_files(technaid: Target, tmp_path: Path) -> None:
     def run(name: str, cut: int) -> list[tuple[int, str, str]]:
         broken, fixed = tmp_path / f"{name}.mcap", tmp_path / f"{name}-fixed.mcap"
         broken.write_bytes(data[:cut])
-        runs = [run_hri("recordings", "info", broken), run_hri("recordings", "recover", broken, "--out", fixed)]
-        return runs + [run_hri("recordings", "info", fixed, "--json")] if name == "mid-chunk" else runs
+        runs = [invoke_hri("recordings", "info", broken), invoke_hri("recordings", "recover", broken, "--out", fixed)]
+        return runs + [invoke_hri("recordings", "info", fixed, "--json")] if name == "mid-chunk" else runs
 
-    with ThreadPoolExecutor(3) as pool:
-        results = dict(zip(cuts, pool.map(run, cuts, cuts.values())))
+    results = {name: run(name, cut) for name, cut in cuts.items()}
     for name, cut in cuts.items():
         broken, fixed = tmp_path / f"{name}.mcap", tmp_path / f"{name}-fixed.mcap"
         (code, out, err), (rcode, rout, rerr), *info_json = results[name]

@@ -24,7 +24,7 @@ import pytest
 
 pytestmark = pytest.mark.faults
 
-from conftest import PRTM_EVENTS, ROOT, prtm_event, run_hri  # noqa: E402
+from conftest import PRTM_EVENTS, ROOT, invoke_hri, prtm_event  # noqa: E402
 from fake_kst import FakeKstServer  # noqa: E402
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
@@ -393,9 +393,8 @@ def test_every_server_binds_loopback_unless_told_otherwise():
 
 
 def test_hri_deploy_serves_its_screen_on_loopback(deploy_workspace, tmp_path):
-    code, out, err = run_hri("deploy", "--robot", "dry", "--screen", "web", "--screen-port", "0", "--speech", "none",
-                             "--fast", "--duration", "1", "--log", tmp_path / "run.jsonl", cwd=deploy_workspace,
-                             timeout=120)
+    code, out, err = invoke_hri("deploy", "--robot", "dry", "--screen", "web", "--screen-port", "0", "--speech", "none",
+                             "--fast", "--duration", "1", "--log", tmp_path / "run.jsonl", cwd=deploy_workspace)
     assert code == 0, err
     screen = [line for line in out.splitlines() if line.startswith("screen: ")]
     assert len(screen) == 1 and screen[0].startswith("screen: http://127.0.0.1:"), out
@@ -491,7 +490,7 @@ def test_the_cli_refuses_subject_ids_that_leave_the_workspace(tmp_path, args):
     ws = tmp_path / "ws"
     ws.mkdir()
     args = tuple(a.replace("{outside}", str(tmp_path / "outside")) for a in args)
-    code, out, err = run_hri(*args, cwd=ws, timeout=120)
+    code, out, err = invoke_hri(*args, cwd=ws)
     assert code == 1 and "Traceback" not in err, err
     assert len(err.strip().splitlines()) == 1 and err.startswith("hri: error: subject id"), err
     assert _tree(tmp_path) == {Path("ws")}  # nothing inside the workspace, nothing beside it
@@ -507,9 +506,9 @@ def test_hri_deploy_refuses_a_tampered_bundle_before_starting_anything(deploy_wo
     bundle.write_bytes(bytes(data))
     before = _tree(tmp_path)
     with FakeKstServer() as robot:
-        code, out, err = run_hri("deploy", *([bundle] if named else []), "--script", SCENARIOS / "bring-tool.yaml",
+        code, out, err = invoke_hri("deploy", *([bundle] if named else []), "--script", SCENARIOS / "bring-tool.yaml",
                                  "--robot", f"kst://127.0.0.1:{robot.port}", "--screen", "web", "--screen-port", "0",
-                                 "--record", "--speech", "none", cwd=ws, timeout=120)
+                                 "--record", "--speech", "none", cwd=ws)
         time.sleep(0.05)
         connections, received = robot.connections, list(robot.received)
     assert code == 1 and "Traceback" not in err, err

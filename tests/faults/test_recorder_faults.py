@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import ROOT, run_hri, simulate
+from conftest import ROOT, invoke_hri, simulate
 
 from pipeline.frames import Annotation, ImuBatch
 from pipeline.protocol import STEP_KINDS, load_protocol
@@ -192,7 +192,7 @@ def _step_annotations(rec: Recording) -> list[Annotation]:
 
 
 def _recover(broken: Path, out: Path) -> Recording:
-    code, stdout, err = run_hri("recordings", "recover", broken, "--out", out, cwd=out.parent)
+    code, stdout, err = invoke_hri("recordings", "recover", broken, "--out", out, cwd=out.parent)
     assert code == 0, err
     assert "Traceback" not in err and stdout.strip().splitlines()[-1] == str(out)
     return _read_strict(out)
@@ -244,14 +244,9 @@ def test_sigkill_at_random_points_loses_at_most_the_last_second(tmp_path, protoc
     finally:
         _reap(procs)
     killed = {p.pid: t for p, t in killed_at}
-    recovers = [subprocess.Popen([sys.executable, "-m", "cli.app", "recordings", "recover", out, "--out", out.with_suffix(".fixed.mcap")],
-                                 cwd=tmp_path, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                 start_new_session=True) for out, _ in runs]
-    try:
-        results = [p.communicate(timeout=60) + (p.returncode,) for p in recovers]
-    finally:
-        _reap(recovers)
-    for (out, tap_path), p, k, (stdout, err, code) in zip(runs, procs, kill_after, results):
+    results = [invoke_hri("recordings", "recover", out, "--out", out.with_suffix(".fixed.mcap"), cwd=tmp_path)
+               for out, _ in runs]
+    for (out, tap_path), p, k, (code, stdout, err) in zip(runs, procs, kill_after, results):
         where = f"kill at {k:.2f} s ({out.name})"
         assert p.returncode == -signal.SIGKILL, where
         assert code == 0 and "Traceback" not in err, f"{where}: {err}"
@@ -344,7 +339,7 @@ def test_disk_full_on_a_real_tmpfs(tmp_path, protocol, reference):
         st = os.statvfs(mnt)
         (mnt / "filler").write_bytes(b"\0" * (st.f_bavail * st.f_frsize - 64 * 1024))
         out = mnt / "full.mcap"
-        code, _, err = run_hri(*_record_args(protocol, out, realtime=False), cwd=tmp_path)
+        code, _, err = invoke_hri(*_record_args(protocol, out, realtime=False), cwd=tmp_path)
         assert code == 1, err
         _assert_one_error_line(err, "disk full", str(out))
         _assert_partial_is_a_recoverable_prefix(out, tmp_path / "fixed.mcap", reference)
