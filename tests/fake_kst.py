@@ -147,6 +147,7 @@ def _displacement(dj: float) -> float:
 
 
 def _kind(line: str, table: tuple[tuple[str, str], ...], unsupported: tuple[str, ...]) -> str | None:
+    """The kind of the first prefix in ``table`` that ``line`` starts with, else "unsupported" or None."""
     for prefix, kind in table:
         if line.startswith(prefix):
             return kind
@@ -159,6 +160,7 @@ def _main_kind(line: str) -> str | None:
 
 
 def _in_limits(q: list[float] | tuple[float, ...]) -> bool:
+    """Finite and within the R800's joint limits: what the robot accepts as a destination."""
     return all(math.isfinite(v) and abs(v) <= limit for v, limit in zip(q, LIMITS))
 
 
@@ -484,7 +486,7 @@ class FakeKstServer:
         with self._cond:
             self._servo_flag = True
             self._reply(life, "done")
-            self._slot = ""
+            self._clear_slot()
             self._jpos = list(self._q)
             if not self.servoing:  # moveAsync(DirectServo) throws: the main loop's catch
                 self._reply(life, "nak")
