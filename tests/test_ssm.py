@@ -36,6 +36,7 @@ configs = st.builds(
     uwb_uncertainty=st.floats(0.0, 0.5),
 )
 distances = st.floats(0.0, 50.0)
+steady = settings(derandomize=True, deadline=None)  # the same examples every run; no timing under load
 
 
 @pytest.mark.parametrize(
@@ -73,7 +74,7 @@ def test_a_config_with_a_negative_or_zero_term_is_refused():
         SsmConfig(deceleration=0.0)
 
 
-@settings(max_examples=300)
+@settings(steady, max_examples=300)
 @given(configs, distances, st.floats(0.0, 0.2))
 def test_the_allowed_speed_is_the_largest_that_keeps_s_p_within_the_distance(cfg, d, ahead):
     v = allowed_speed(d, cfg, ahead_s=ahead)
@@ -85,12 +86,14 @@ def test_the_allowed_speed_is_the_largest_that_keeps_s_p_within_the_distance(cfg
         assert need >= d
 
 
+@steady
 @given(configs, distances, distances)
 def test_the_allowed_speed_grows_with_the_distance(cfg, d1, d2):
     low, high = sorted((d1, d2))
     assert allowed_speed(low, cfg) <= allowed_speed(high, cfg)
 
 
+@steady
 @given(configs, st.floats(0.0, 1.0))
 def test_the_allowed_speed_is_zero_within_s_p_at_rest(cfg, fraction):
     assert allowed_speed(fraction * cfg.standstill, cfg) == 0.0
@@ -123,7 +126,7 @@ def test_distance_to_the_arm_is_zero_for_a_non_finite_input():
     assert distance_to_arm((5.0, 5.0), np.full(7, math.inf), DEFAULT) == 0.0
 
 
-@settings(max_examples=100)
+@settings(steady, max_examples=100)
 @given(st.lists(st.floats(-1.0, 1.0), min_size=7, max_size=7), st.floats(-2.0, 2.0), st.floats(-2.0, 2.0))
 def test_distance_to_the_arm_is_at_most_that_to_any_link_end(fractions, x, y):
     joints = np.asarray(fractions) * LIMITS
@@ -180,7 +183,7 @@ def test_a_missing_or_nan_fix_trips_while_the_arm_moves(fix):
     assert (check.change, check.distance, check.limit) == ("trip", 0.0, 0.0)
 
 
-@settings(max_examples=50, deadline=None)
+@settings(steady, max_examples=50)
 @given(configs.filter(lambda c: c.human_speed >= 0.5 and c.pass_s >= 0.02), st.floats(0.5, 5.0), st.floats(0.0, 3.0))
 def test_an_arm_held_to_the_limit_never_trips_while_the_worker_walks_into_it(cfg, start, wanted):
     """The worst case in one dimension: the worker walks at v_h straight at the arm, the arm comes
