@@ -2,7 +2,7 @@
 
 The protective separation distance is the distance the worker must keep from the robot so
 that the robot can stop before they meet, given how fast both move and how late and how
-roughly hri sees them (formula (1) of the clause, with constant speeds over the stop)::
+roughly hri sees them (the clause's S_p, with constant speeds over reaction and stop)::
 
     S_p(v_r) = S_h + S_r + S_s + C + Z_d + Z_r
     S_h = v_h (T_r + T_s)     the worker walks on while the robot reacts and stops
