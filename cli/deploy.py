@@ -22,7 +22,7 @@ def _line(entry: dict[str, Any]) -> str | None:
     elif kind == "transition":
         what = f"{entry['source']} -> {entry['target']} ({entry['cause']})"
     elif kind == "robot":
-        what = entry["command"] + (f" {entry['pose']}" if "pose" in entry else "") + (f": {entry['error']}" if "error" in entry else "")
+        what = entry["command"] + "".join(f" {entry[k]}" for k in ("pose", "mode") if k in entry) + (f": {entry['error']}" if "error" in entry else "")
     else:
         what = f"{entry['gesture']} {100 * entry['confidence']:.0f} %" + ("" if entry["sent"] else " (not expected now)")
     name, colour = _SHOWN[kind]
@@ -53,7 +53,7 @@ def deploy_cmd(
     driver: str | None = typer.Option(None, "--driver", help="Tech-MCS SDK adapter, package.module:Class."),
     uwb: str | None = typer.Option(None, "--uwb", help="The cell's KIO UWB tag, tcp://HOST:PORT or serial:///dev/ttyUSB0?baud=115200."),
     subject: str | None = typer.Option(None, "--subject", help="The simulated worker (default: the script's, else A)."),
-    robot: str = typer.Option("sim", "--robot", help="sim (pybullet iiwa 7 R800), kst://HOST[:PORT] (Sunrise toolbox server) or dry."),
+    robot: str = typer.Option("sim", "--robot", help="sim (pybullet iiwa 7 R800), kst://HOST[:PORT][?mode=servo|ptp] (KST 1.7 server; mode found at connect) or dry."),
     tasks: str = typer.Option("cell", "--tasks", help="Task tree and taught poses (YAML, or the built-in cell)."),
     gestures: str = typer.Option("default", "--gestures", help="Command-to-gesture mapping (YAML, or the built-in default)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds (default: the bundle's)."),

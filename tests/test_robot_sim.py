@@ -13,7 +13,8 @@ import pytest
 from matplotlib.image import imread
 
 from pipeline.runtime.robots.base import Pose, RobotError
-from pipeline.runtime.robots.sim import LIMITS, MAX_SPEED, PEAK_SPEED, REST, SimRobot
+from pipeline.runtime.robots.sim import LIMITS, REST, SimRobot
+from pipeline.runtime.robots.trajectory import MAX_SPEED, PEAK_SPEED
 
 TICK_S = 1 / 25
 DOWN = (math.pi, 0.0, math.pi)  # flange pointing down, joint 7 near 0
@@ -126,12 +127,13 @@ def test_joint_targets_outside_the_limits_are_refused_not_clipped(robot):
 
 
 def test_ptp_duration_is_set_by_the_slowest_joint_and_arrives_exactly(make_robot):
-    robot = make_robot(rel_vel=0.5)
+    robot = make_robot(rel_vel=0.2)
     start = np.array(robot.state().joints)
-    # Joint 7 moves most, but joint 1 (98 deg/s against 180) is the slowest to get there.
+    # Joint 7 moves most, but joint 1 (98 deg/s against 180) is the slowest to get there
+    # (its speed, not the acceleration limit, sets the time: 3.8 s against joint 7's 1.7 s).
     delta = np.radians([40, -10, 0, 20, 0, 0, 60])
     target = tuple(start + delta)
-    expected = PEAK_SPEED * math.radians(40) / (0.5 * MAX_SPEED[0])
+    expected = PEAK_SPEED * math.radians(40) / (0.2 * MAX_SPEED[0])
     robot.move_to(Pose("goal", joints=target))
     assert robot.state().motion == "moving"
 
@@ -149,8 +151,8 @@ def test_ptp_duration_is_set_by_the_slowest_joint_and_arrives_exactly(make_robot
     times = np.array([t for t, _ in trace])
     joints = np.array([q for _, q in trace])
     speeds = np.abs(np.diff(joints, axis=0)) / np.diff(times)[:, None]
-    assert np.all(speeds <= 0.5 * MAX_SPEED + 1e-9)  # rel_vel is honoured on every joint...
-    assert speeds[:, 0].max() > 0.97 * 0.5 * MAX_SPEED[0]  # ...and the slowest joint uses it all
+    assert np.all(speeds <= 0.2 * MAX_SPEED + 1e-9)  # rel_vel is honoured on every joint...
+    assert speeds[:, 0].max() > 0.97 * 0.2 * MAX_SPEED[0]  # ...and the slowest joint uses it all
     progress = (joints - start)[:, [0, 1, 3, 6]] / delta[[0, 1, 3, 6]]
     assert np.allclose(progress, progress[:, :1])  # synchronized: all joints at the same fraction
     assert np.all(np.diff(progress[:, 0]) >= 0) and progress[1, 0] < 0.01  # smooth start

@@ -65,6 +65,7 @@ class Prtm:
         self.log: list[Transition] = []
         self.rejected = 0  # gestures that are no command here
         self.robot_connected = True
+        self.robot_motion = "idle"  # the robot's motion state at the last ``robot`` call
         self.safe_by_robot = False  # in safe because of a robot fault (a Stop acknowledges it), not a safety trip
         self._announce_idle(0.0)
 
@@ -133,12 +134,13 @@ class Prtm:
             self._next_offer(now)
 
     def robot(self, state: RobotState, now: float) -> None:
-        """The robot's state after its update: arrival ends a motion; a lost link, or a failure of
-        the motion or mode asked for, is a safe stop (a failure that lingers in the robot's state
-        afterwards does not stop again; ``clear`` after a reconnect leaves ``safe``)."""
+        """The robot's state after its update: arrival ends a motion; a lost link, or a robot that
+        has just failed (a motion, a mode, or a stop its joint readings did not confirm), is a safe
+        stop in any state (a failure that lingers in the robot's state afterwards does not stop
+        again; ``clear`` after a reconnect leaves ``safe``)."""
         lost = self.robot_connected and not state.connected  # the link just went down
-        failed = state.motion == "failed" and self.state in ("moving", "hand_guiding")  # what we asked for failed
-        self.robot_connected = state.connected
+        failed = state.motion == "failed" and self.robot_motion != "failed"  # it has just failed
+        self.robot_connected, self.robot_motion = state.connected, state.motion
         if lost or failed:
             self.safe_stop(state.error or "robot link lost", now)
             self.safe_by_robot = True

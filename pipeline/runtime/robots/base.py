@@ -2,9 +2,12 @@
 
 The PRTM only ever calls these methods. Motions are asynchronous: ``move_to`` starts one and
 returns; ``update(now_s)`` is called once per runtime tick (every sensor frame) and is where a
-robot advances its simulation or reads its link's replies; ``state()`` tells whether the motion
-is still under way, finished, or failed. ``stop`` must halt any motion at once and is safe to
-call at any time, connected or not.
+robot advances along its planned path (:mod:`~pipeline.runtime.robots.trajectory`) or reads its
+link's replies; ``state()`` tells whether the motion is still under way, being stopped, finished,
+or failed. ``stop`` must start holding the arm at once and is safe to call at any time, connected
+or not; a robot that has to confirm the stop reports ``stopping`` until it has. ``speed_limit``
+(m/s at the arm's fastest point, set by the speed-and-separation monitor) slows the path being
+followed.
 """
 
 from __future__ import annotations
@@ -61,8 +64,9 @@ class Pose:
 class RobotState:
     """What the PRTM and the screen know of the robot.
 
-    ``motion`` is ``idle`` (never moved or stopped), ``moving``, ``arrived`` (the last motion
-    ended at its target) or ``failed`` (with ``error``). ``pose`` names the last target.
+    ``motion`` is ``idle`` (never moved, or stopped and confirmed still), ``moving``, ``stopping``
+    (held, not yet confirmed), ``arrived`` (the last motion ended at its target) or ``failed``
+    (with ``error``). ``pose`` names the last target.
     """
 
     connected: bool
@@ -82,6 +86,7 @@ class Robot(Protocol):
     """Connect, move to a named pose, hand-guiding on/off, stop, state, disconnect."""
 
     name: str
+    speed_limit: float
 
     def connect(self) -> None:
         """Open the link; RobotError with one clear line if the robot is unreachable."""
@@ -93,7 +98,7 @@ class Robot(Protocol):
         """Switch the kinesthetic (hand-guiding) mode on or off."""
 
     def stop(self) -> None:
-        """Halt any motion now. Never raises."""
+        """Hold the arm now (``stopping`` until confirmed, if the robot confirms). Never raises."""
 
     def update(self, now_s: float) -> None:
         """Advance to ``now_s`` (runtime clock, seconds): simulate, or read the link's replies."""

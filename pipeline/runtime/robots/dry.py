@@ -1,14 +1,15 @@
-"""A robot that only logs: runs the PRTM without hardware and shows what a real robot would be told.
+"""A robot that only logs: runs the PRTM without hardware and shows what a robot would be told.
 
-Commands go to ``sent`` in the Sunrise toolbox's line format where one exists (``jp_..._``,
-``doPTPinJS``, ``stopMotion``, ...), each motion preceded by ``move <pose name>``. A motion
-"arrives" ``motion_s`` seconds of runtime clock (``update(now_s)``) after ``move_to``.
+What it is told goes to ``sent`` in words: ``move <pose> <joints_deg>``, ``stop``,
+``hand guiding on``/``off``, ``end``. A motion "arrives" ``motion_s`` seconds of runtime clock
+(``update(now_s)``) after ``move_to``; a stop is confirmed at once.
 """
 
 from __future__ import annotations
 
+import math
+
 from pipeline.runtime.robots.base import Pose, RobotError, RobotState
-from pipeline.runtime.robots.kst import jp_line
 
 
 class DryRobot:
@@ -17,6 +18,7 @@ class DryRobot:
     def __init__(self, motion_s: float = 2.0, name: str = "dry") -> None:
         self.motion_s, self.name = motion_s, name
         self.sent: list[str] = []
+        self.speed_limit = math.inf  # the speed-and-separation monitor's; a logger has no arm to slow
         self._connected = False
         self._motion, self._pose, self._target = "idle", None, None
         self._hand = False
@@ -35,18 +37,17 @@ class DryRobot:
             raise RobotError(
                 f"robot {self.name}: cannot move to {pose.name!r} while moving to {self._pose!r}; stop first"
             )
-        self.sent.append(f"move {pose.name}")
-        if pose.joints is not None:
-            self.sent += [jp_line(pose.joints), "doPTPinJS"]
+        joints = "" if pose.joints is None else " " + " ".join(f"{math.degrees(q):.1f}" for q in pose.joints)
+        self.sent.append(f"move {pose.name}{joints}")
         self._motion, self._pose, self._target = "moving", pose.name, pose.joints
         self._due = None if self._now is None else self._now + self.motion_s
 
     def hand_guiding(self, on: bool) -> None:
-        self.sent.append("startHandGuiding" if on else "endHandGuiding")
+        self.sent.append(f"hand guiding {'on' if on else 'off'}")
         self._hand = on
 
     def stop(self) -> None:
-        self.sent.append("stopMotion")
+        self.sent.append("stop")
         self._motion = "idle"
 
     def update(self, now_s: float) -> None:

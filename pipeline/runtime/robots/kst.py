@@ -1,29 +1,35 @@
-"""A client for the KUKA Sunrise Toolbox (KST) server app on an iiwa's Sunrise cabinet.
+"""A client for the KUKA Sunrise Toolbox (KST 1.7) server app on an iiwa's Sunrise cabinet.
 
-Wire protocol: TCP, ASCII lines ending in ``\\n``; a parameterised command is its fields joined
-by ``_`` with a trailing ``_``. The commands used here and their replies::
+The server (``MatlabToolboxServer.java`` and ``BackgroundTask.java`` in
+Modi1987/KST-Kuka-Sunrise-Toolbox, ``KST_1.7_iiwa_universal_noFlange_LTS``) has two threads and one
+command slot. Its reader thread takes every line and answers a few itself at once: ``jf_q1_…_q7_``
+(the servo target, no reply), ``jp_…`` (the target, ``done``), ``getJointsPositions`` (the joints,
+``q1_…_q7_``), ``stopDirectServoJoints`` (``done``) and ``end``. Every other line waits in the slot
+for the main loop, which the next line overwrites, and which a blocking motion holds: ``doPTPinJS``
+acks ``done``, moves, says ``done`` on arrival and then clears the slot, so lines sent meanwhile are
+lost. ``startDirectServoJoints`` acks ``done`` and runs a servo loop that follows the streamed
+target until ``stopDirectServoJoints``; it is the only way to halt the arm mid-motion. Unknown
+lines get no answer. The app serves one client and ends when it sends ``end``; after a lost link
+it must be restarted on the smartPAD.
 
-    jRelVel_0.2_                        done            relative joint velocity of PTP motions
-    jp_q1_q2_q3_q4_q5_q6_q7_            done            target joints (rad) of the next PTP
-    doPTPinJS                           done ... done   accepted; later, the motion ended
-                                                        (``stopped`` if stopMotion cut it short)
-    getJointsPositions                  q1_..._q7_      joints (rad)
-    Eef_pos                             x_y_z_a_b_c_    flange pose (mm, rad)
-    startHandGuiding / endHandGuiding   done            hand guiding on / off
-    stopMotion                          done            halt now
-    end                                                 close the session
+So this client sends nothing but those commands, never a second line while a main-loop command is
+unanswered, and moves in one of two modes, chosen at connect:
 
-The two hand-guiding commands are the toolbox's hand-guiding switch as implemented here (the
-test fake speaks the same). Commands go out one at a time, the next once the previous one's
-reply is in, so a refused command never lets a later one through: no motion starts at a stale
-speed or target, and a failed motion is never resent (the PRTM decides). ``update`` reads what
-has arrived without blocking; reply timeouts run on the host's monotonic clock, not the runtime
-clock, because they are about the real link.
+- ``servo`` (the cabinet has the Sunrise.Servoing option): the trajectory
+  (:mod:`~pipeline.runtime.robots.trajectory`, at ``rel_vel``, within the joint speed and
+  acceleration limits) is planned here and streamed as ``jf_`` setpoints, one per
+  ``stream_s`` at most, with a ``getJointsPositions`` reading outstanding at all times. A stop
+  makes the latest reading the target, then sends ``stopDirectServoJoints``.
+- ``ptp`` (no servoing: ``startDirectServoJoints`` is refused or unanswered): the same trajectory
+  cut into joint PTPs of at most ``segment_s`` of motion each; a stop takes effect at the end of
+  the segment under way.
 
-After a stop or a failure the replies still on their way are unknown (a motion's end may come
-as ``done``, ``stopped`` or never; a late reply may still arrive), so the client resynchronises:
-it asks ``getJointsPositions`` and skips every line until the joints come back. A stop does
-this at once; a failure does it before the next command.
+Either way a stop is confirmed by joint readings (two in a row ``still_rad`` apart at most, after
+the server acknowledged the stop), and an arrival by the readings reaching the target. Reply
+deadlines run on the host's monotonic clock. A lost link is final for that app: the state says to
+restart it on the smartPAD, and ``update`` tries a new connection every ``reconnect_s``, which
+counts only once the app answers ``getJointsPositions`` again (an app that lost its client still
+accepts TCP connections and never answers them).
 """
 
 from __future__ import annotations
@@ -31,16 +37,27 @@ from __future__ import annotations
 import math
 import socket
 import time
-from collections import deque
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
 
 from pipeline.runtime.robots.base import Pose, RobotError, RobotState
+from pipeline.runtime.robots.trajectory import MAX_SPEED, Follower, JointPath
 
-_MARKER = "getJointsPositions"  # its reply, seven numbers, cannot be mistaken for any other
+MODES = ("auto", "servo", "ptp")
+#: What each mode means for the worker, as ``hri deploy`` says it.
+MODE_TEXT = {"servo": "servo (DirectServo: the trajectory is streamed and a Stop holds the arm at once)",
+             "ptp": "ptp (no DirectServo: PTP segments of at most 0.1 s; a Stop takes effect when the segment under way ends)"}
+RESTART = "restart the KST application on the smartPAD; hri connects again when it answers"
+_JOINTS = "getJointsPositions"
+_ARRIVED = "doPTPinJS (arrival)"  # the second ``done`` of a PTP, which has no deadline
+_LAG_S = 0.1  # how far a reading may trail the streamed setpoint: a setpoint, a reading, a pass
 
 
-def jp_line(joints: tuple[float, ...]) -> str:
-    """The toolbox's target-joints command, ``jp_q1_..._q7_`` (rad, repr floats)."""
-    return "jp_" + "".join(f"{float(q)!r}_" for q in joints)
+def joints_line(head: str, joints: tuple[float, ...] | np.ndarray) -> str:
+    """A joint-target command, ``jf_q1_..._q7_`` or ``jp_...`` (rad, repr floats)."""
+    return head + "_" + "".join(f"{float(q)!r}_" for q in joints)
 
 
 def _floats(line: str, n: int) -> tuple[float, ...] | None:
@@ -53,260 +70,422 @@ def _floats(line: str, n: int) -> tuple[float, ...] | None:
     return values if len(values) == n and all(math.isfinite(v) for v in values) else None
 
 
+def _name(command: str) -> str:
+    """A command as an error names it: ``jp_0.1_…`` is ``jp``, a PTP's arrival ``doPTPinJS``."""
+    return command.split("_")[0].split(" ")[0]
+
+
 def _reason(exc: BaseException) -> str:
     text = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
     return " ".join(text.split())
 
 
+class _Link:
+    """One TCP connection to the app, non-blocking after the handshake: whole reply lines in."""
+
+    def __init__(self, sock: socket.socket, rest: bytes, sent: list[str]) -> None:
+        self.sock, self.buf, self.sent = sock, bytearray(rest), sent
+        self.closed = False
+
+    def send(self, line: str) -> None:
+        self.sent.append(line)
+        try:
+            self.sock.sendall(f"{line}\n".encode("ascii"))
+        except OSError:
+            self.closed = True
+
+    def lines(self) -> list[str]:
+        """The complete lines that have arrived (``closed`` is set if the peer went away)."""
+        while not self.closed:
+            try:
+                data = self.sock.recv(65536)
+            except BlockingIOError:
+                break
+            except OSError:
+                self.closed = True
+                break
+            if not data:
+                self.closed = True
+                break
+            self.buf += data
+        *lines, rest = self.buf.split(b"\n")
+        self.buf = bytearray(rest)
+        return [s for s in (raw.decode("ascii", errors="replace").strip() for raw in lines) if s]
+
+    def close(self, farewell: bool) -> None:
+        if farewell and not self.closed:
+            self.send("end")
+        self.sock.close()
+        self.closed = True
+
+
+@dataclass
+class _Motion:
+    """A motion under way: its path, phase and what its replies owe."""
+
+    pose: str
+    follower: Follower
+    phase: str  # servo: starting, streaming, settling, finishing; ptp: segment, stopping
+    segments: list[np.ndarray] = field(default_factory=list)  # ptp: the targets still to go
+    stop: bool = False  # a stop was asked while a reply it must not overtake was awaited
+    last_setpoint: float = -math.inf  # monotonic time of the last jf_
+    last_step: float | None = None  # monotonic time the follower last advanced
+    settle_by: float | None = None  # servo: the path has ended; the readings must reach the target by then
+
+
 class KstRobot:
-    """An iiwa driven through the Sunrise toolbox's joint-space PTP; poses need ``joints``.
+    """An iiwa behind the KST 1.7 server; poses need ``joints``. See the module docstring."""
 
-    ``state().joints`` is read at connect and after every motion, with the flange pose in
-    ``state().extra["eef_mm_rad"]``. A failure stays in ``state()`` until the next ``move_to``.
-    """
-
-    def __init__(self, host: str, port: int = 30001, rel_vel: float = 0.2, timeout_s: float = 2.0,
-                 name: str = "kst") -> None:
+    def __init__(self, host: str, port: int = 30001, rel_vel: float = 0.2, *, mode: str = "auto",
+                 timeout_s: float = 2.0, stream_s: float = 0.02, segment_s: float = 0.1,
+                 reconnect_s: float = 2.0, probe_s: float = 0.3, arrive_rad: float = 1e-3,
+                 still_rad: float = 1e-4, follow_rad: float = 0.05, name: str = "kst") -> None:
         if not 0.0 < rel_vel <= 1.0:
             raise RobotError(f"robot {name}: rel_vel must be in (0, 1], got {rel_vel}")
-        self.host, self.port, self.rel_vel, self.timeout_s, self.name = host, port, float(rel_vel), timeout_s, name
+        if mode not in MODES:
+            raise RobotError(f"robot {name}: mode must be one of {', '.join(MODES)}, got {mode!r}")
+        self.host, self.port, self.rel_vel, self.name = host, port, float(rel_vel), name
+        self.mode, self.timeout_s, self.stream_s, self.segment_s = mode, timeout_s, stream_s, segment_s
+        self.reconnect_s, self.probe_s = reconnect_s, probe_s
+        self.arrive_rad, self.still_rad, self.follow_rad = arrive_rad, still_rad, follow_rad
         self._where = f"{host}:{port}"
-        self.sent: list[str] = []  # every command line sent, for logs and tests
-        self._sock: socket.socket | None = None
-        self._motion, self._pose, self._error = "idle", None, None
-        self._hand = False
+        self.sent: list[str] = []  # every line sent, for logs and tests
+        self.speed_limit = math.inf  # m/s at the arm's fastest point, set by the speed-and-separation monitor
+        self._link: _Link | None = None
+        self._status, self._pose, self._error = "idle", None, None
         self._joints: tuple[float, ...] = ()
-        self._eef: tuple[float, ...] | None = None
-        self._reset_link()
-
-    def _reset_link(self) -> None:
-        self._buf = bytearray()  # bytes of a reply not yet complete
-        self._todo: deque[str] = deque()  # commands waiting for their turn
-        self._pending: str | None = None  # the command whose reply is awaited
-        self._deadline: float | None = None  # monotonic time by which that reply must be in
-        self._running = False  # doPTPinJS was accepted: its end has no deadline
-        self._skipping = False  # replies are out of order until the marker's comes back
-        self._marker_sent = False
-        self._owed = 0  # joints replies still to come before the marker's, itself included
+        self._reading_at = -math.inf  # monotonic time of the newest joint reading
+        self._motion: _Motion | None = None
+        self._done: tuple[str, float | None] | None = None  # the command whose ``done`` is awaited, its deadline
+        self._asked: list[float] = []  # when each outstanding getJointsPositions was sent
+        self._stopping: dict | None = None  # a stop being confirmed: readings seen, deadline
+        self._lost_at: float | None = None  # monotonic time the link was lost or last tried
+        self._redial: Future | None = None  # a new connection being tried in the background
+        self._dialer: ThreadPoolExecutor | None = None
 
     # --- the Robot protocol ---------------------------------------------------------------
 
     def connect(self) -> None:
-        """Open the link and read the joints once; blocks up to ``timeout_s`` in all."""
-        if self._sock is not None:
+        """Open the link, read the joints and find the motion mode; blocks up to a few ``timeout_s``."""
+        if self._link is not None:
             return
-        deadline = time.monotonic() + self.timeout_s
-        try:
-            sock = socket.create_connection((self.host, self.port), timeout=self.timeout_s)
-        except OSError as exc:
-            raise RobotError(f"KUKA Sunrise server at {self._where} unreachable ({_reason(exc)})") from None
-        try:
-            joints, rest = self._handshake(sock, deadline)
-        except TimeoutError:
-            reason = f"no reply within {self.timeout_s:g} s"
-        except (OSError, ValueError) as exc:
-            reason = _reason(exc)
-        else:
-            sock.setblocking(False)
-            self._reset_link()
-            self._sock, self._joints, self._buf = sock, joints, bytearray(rest)
-            return
-        sock.close()
-        raise RobotError(f"KUKA Sunrise server at {self._where} did not answer {_MARKER} ({reason})")
+        self._adopt(*_dial(self.host, self.port, self.timeout_s, self.sent))
+        if self.mode == "auto":
+            self.mode = self._probe_servo()
 
     def move_to(self, pose: Pose) -> None:
-        """Queue jRelVel, jp and doPTPinJS; RobotError if the pose has no joints or a motion is under way."""
+        """Plan the path to the pose's joints from the latest reading and start it."""
         if pose.joints is None:
-            raise RobotError(
-                f"robot {self.name}: pose {pose.name!r} has no joints_deg (the Sunrise toolbox moves in joint space)"
-            )
+            raise RobotError(f"robot {self.name}: pose {pose.name!r} has no joints_deg (KST moves in joint space)")
         self._usable()
-        if self._motion == "moving":
-            raise RobotError(
-                f"robot {self.name}: cannot move to {pose.name!r} while moving to {self._pose!r}; stop first"
-            )
-        self._motion, self._pose, self._error = "moving", pose.name, None
-        self._todo.extend((f"jRelVel_{self.rel_vel!r}_", jp_line(pose.joints), "doPTPinJS"))
-        self._advance()
+        if self._status in ("moving", "stopping") or self._done is not None:
+            doing = self._status if self._status in ("moving", "stopping") else f"waiting for {self._done[0]}"
+            raise RobotError(f"robot {self.name}: cannot move to {pose.name!r} while {doing}; stop first")
+        path = JointPath.plan(np.array(self._joints), np.array(pose.joints), self.rel_vel)
+        self._status, self._pose, self._error = "moving", pose.name, None
+        if self.mode == "servo":
+            self._motion = _Motion(pose.name, Follower(path), "starting")
+            self._main("startDirectServoJoints")
+        else:
+            self._motion = _Motion(pose.name, Follower(path), "segment", self._segments(path))
+            self._main(f"jRelVel_{self.rel_vel!r}_")
 
     def hand_guiding(self, on: bool) -> None:
-        """Queue startHandGuiding or endHandGuiding; ``state().hand_guiding`` follows the robot's reply."""
-        self._usable()
-        self._todo.append("startHandGuiding" if on else "endHandGuiding")
-        self._advance()
+        """KST 1.7 has no hand guiding: its ``handGuiding`` acks and does nothing. Refused in one line
+        (switching it off has nothing to end)."""
+        if on:
+            raise RobotError("hand guiding is not available through KST 1.7 (its handGuiding command does nothing); "
+                         "use the smartPAD's hand guiding")
 
     def stop(self) -> None:
-        """Send stopMotion now, drop queued commands and resynchronise; a motion under way ends idle."""
-        if self._motion in ("moving", "arrived"):
-            self._motion = "idle"
-        if self._sock is None:
+        """Hold the arm now and confirm it by readings; safe at any time."""
+        m = self._motion
+        if m is None or self._link is None or self._status == "stopping":
             return
-        if self._pending == _MARKER and not self._skipping:
-            self._owed += 1  # its reply is now a leftover to skip
-        self._todo.clear()
-        self._running = False
-        self._skipping = self._marker_sent = True
-        self._owed += 1
-        self._pending, self._deadline = "stopMotion", time.monotonic() + self.timeout_s
-        self._send("stopMotion")
-        self._send(_MARKER)
+        self._status = "stopping"
+        if self.mode == "ptp":
+            m.segments.clear()  # the segment under way cannot be cut: the stop comes at its end
+            if self._done is None:
+                self._confirm_stop()
+        elif self._done is not None and self._done[0] == "startDirectServoJoints":
+            m.stop = True  # a line now could overwrite the start in the server's slot: hold on its ack
+        elif m.phase in ("streaming", "settling"):
+            self._hold()
 
     def update(self, now_s: float) -> None:
-        """Take the replies that have arrived, check the reply deadline, send the next command."""
-        if self._sock is None:
+        """Read the replies, check deadlines, stream the next setpoint or segment; reconnect when lost."""
+        if self._link is None:
+            self._try_reconnect()
             return
-        data, closed = self._receive()
-        self._buf += data
-        *lines, rest = self._buf.split(b"\n")
-        self._buf = bytearray(rest)
-        for raw in lines:
-            line = raw.decode("ascii", errors="replace").strip()
-            if line:
-                self._take(line)
-        if closed:
+        now = time.monotonic()
+        for line in self._link.lines():
+            self._take(line, now)
+        if self._link is not None and self._link.closed:
             self._lose_link()
             return
-        if self._deadline is not None and time.monotonic() >= self._deadline:
-            if self._pending == _MARKER and not self._skipping:
-                self._owed += 1
-            self._fail(f"{self._pending.split('_')[0]}: no reply within {self.timeout_s:g} s")
-        self._advance()
+        if self._done is not None and self._done[1] is not None and now >= self._done[1]:
+            self._done = (self._done[0], None)  # late is failed once; a reply still coming is consumed
+            self._fail(f"{_name(self._done[0])}: no reply within {self.timeout_s:g} s")
+        if self._asked and now - self._asked[0] >= self.timeout_s:
+            self._asked = []
+            self._fail(f"{_JOINTS}: no reply within {self.timeout_s:g} s")
+        self._drive(now)
 
     def state(self) -> RobotState:
-        return RobotState(
-            connected=self._sock is not None, motion=self._motion, pose=self._pose, hand_guiding=self._hand,
-            joints=self._joints, error=self._error, extra={"eef_mm_rad": self._eef} if self._eef else {},
-        )
+        return RobotState(connected=self._link is not None, motion=self._status, pose=self._pose,
+                          joints=self._joints, error=self._error, extra={"mode": MODE_TEXT.get(self.mode, self.mode)})
 
     def disconnect(self) -> None:
-        """Send ``end`` and close; a motion still under way shows as failed. Never raises."""
-        sock, self._sock = self._sock, None
-        if sock is None:
+        """Confirm a stop under way (up to ``timeout_s``), then send ``end`` and close. Never raises."""
+        if self._dialer is not None:
+            self._dialer.shutdown(wait=False, cancel_futures=True)
+            self._dialer, self._redial = None, None
+        if self._link is None:
             return
-        self.sent.append("end")
+        deadline = time.monotonic() + self.timeout_s
+        while self._status == "stopping" and self._link is not None and time.monotonic() < deadline:
+            self.update(0.0)
+            time.sleep(0.002)
+        if self._link is not None:
+            self._link.close(farewell=True)
+            self._link = None
+        if self._status in ("moving", "stopping"):
+            self._status, self._error = "failed", "disconnected before the arm was confirmed still"
+        self._motion = None
+
+    # --- connecting -----------------------------------------------------------------------
+
+    def _adopt(self, link: _Link, joints: tuple[float, ...]) -> None:
+        self._link, self._joints, self._reading_at = link, joints, time.monotonic()
+        self._status, self._error = "idle", None
+
+    def _probe_servo(self) -> str:
+        """``servo`` if the app starts a DirectServo motion (which holds the arm where it is) and no
+        ``nak`` follows within ``probe_s``, else ``ptp``; the servo loop is ended again either way."""
+        link = self._link
+        link.sock.setblocking(True)
         try:
-            sock.sendall(b"end\n")
-        except OSError:
-            pass
-        sock.close()
-        self._reset_link()
-        if self._motion == "moving":
-            self._motion, self._error = "failed", "disconnected during the motion"
+            link.send("startDirectServoJoints")
+            try:
+                first, rest = _read_line(link.sock, time.monotonic() + self.timeout_s, bytes(link.buf))
+            except TimeoutError:
+                link.buf = bytearray()
+                return "ptp"  # unanswered: this app has no DirectServo
+            refused = first != "done"
+            try:
+                second, rest = _read_line(link.sock, time.monotonic() + self.probe_s, rest)
+                refused = refused or second == "nak"
+            except TimeoutError:
+                pass
+            link.buf = bytearray(rest)
+            link.send("stopDirectServoJoints")
+            line, rest = _read_line(link.sock, time.monotonic() + self.timeout_s, bytes(link.buf))
+            link.buf = bytearray(rest)
+            if line != "done":
+                raise RobotError(f"KUKA Sunrise server at {self._where}: stopDirectServoJoints answered {line[:40]!r}")
+            return "ptp" if refused else "servo"
+        except (OSError, ConnectionError) as exc:
+            link.close(farewell=False)
+            self._link = None
+            raise RobotError(f"KUKA Sunrise server at {self._where}: link lost while finding the motion mode "
+                             f"({_reason(exc)})") from None
+        finally:
+            if self._link is not None:
+                link.sock.setblocking(False)
+
+    def _try_reconnect(self) -> None:
+        """After a lost link: a new connection every ``reconnect_s``, tried in the background so the
+        live loop goes on, and kept once the app answers (a dead app's port never does)."""
+        if self._redial is not None:
+            if not self._redial.done():
+                return
+            future, self._redial = self._redial, None
+            try:
+                self._adopt(*future.result())
+            except RobotError:
+                return
+            self._lost_at = None
+            return
+        if self._lost_at is not None and time.monotonic() - self._lost_at >= self.reconnect_s:
+            self._lost_at = time.monotonic()
+            self._dialer = self._dialer or ThreadPoolExecutor(1, thread_name_prefix="kst-redial")
+            self._redial = self._dialer.submit(_dial, self.host, self.port, self.timeout_s, self.sent)
 
     # --- the exchange ---------------------------------------------------------------------
 
-    def _handshake(self, sock: socket.socket, deadline: float) -> tuple[tuple[float, ...], bytes]:
-        """Ask the joints, blocking: proves a KST server listens and gives the start pose."""
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.sent.append(_MARKER)
-        sock.sendall(f"{_MARKER}\n".encode())
-        buf = b""
-        while b"\n" not in buf:
-            sock.settimeout(max(deadline - time.monotonic(), 1e-3))
-            data = sock.recv(4096)
-            if not data:
-                raise ConnectionError("it closed the connection")
-            buf += data
-        line, _, rest = buf.partition(b"\n")
-        text = line.decode("ascii", errors="replace").strip()
-        joints = _floats(text, 7)
-        if joints is None:
-            raise ValueError(f"it answered {text[:40]!r}")
-        return joints, rest
-
     def _usable(self) -> None:
-        if self._sock is None:
+        if self._link is None:
             raise RobotError(f"KUKA Sunrise server at {self._where}: not connected ({self._error or 'call connect'})")
 
-    def _send(self, line: str) -> None:
-        if self._sock is None:
-            return
-        self.sent.append(line)
-        try:
-            self._sock.sendall(f"{line}\n".encode("ascii"))
-        except OSError:
-            self._lose_link()
+    def _main(self, line: str, deadline: bool = True) -> None:
+        """Send a line whose ``done`` is awaited (nothing else goes out until it comes)."""
+        self._done = (line, time.monotonic() + self.timeout_s if deadline else None)
+        self._link.send(line)
 
-    def _advance(self) -> None:
-        """Send the next command if no reply is awaited; after a failure, the marker first."""
-        if self._sock is None or self._pending is not None or not self._todo:
+    def _ask_joints(self, now: float) -> None:
+        """A reading, unless one is on its way or a main-loop command still sits in the server's slot
+        (any line would overwrite it there)."""
+        waiting = self._done[0] if self._done is not None else _ARRIVED
+        unread = waiting != _ARRIVED and waiting.startswith(("jRelVel", "doPTPinJS", "startDirectServoJoints"))
+        if not self._asked and not unread:
+            self._asked.append(now)
+            self._link.send(_JOINTS)
+
+    def _take(self, line: str, now: float) -> None:
+        """One reply: a joint reading, or the ``done``/``nak`` of the command awaited."""
+        joints = _floats(line, 7)
+        if joints is not None and self._asked:
+            self._asked.pop(0)
+            self._joints, self._reading_at = joints, now
+            if self._stopping is not None:
+                self._stopping["readings"].append(joints)
             return
-        if self._skipping:
-            line, self._owed, self._marker_sent = _MARKER, self._owed + 1, True
+        if line in ("done", "nak") and self._done is not None:
+            command = self._done[0]
+            self._done = None
+            if line == "nak":
+                self._fail(f"{_name(command)} refused by the robot (nak)")
+            else:
+                self._acked(command)
+            return
+        self._fail(f"unexpected reply {line[:40]!r}")
+
+    def _acked(self, command: str) -> None:
+        m = self._motion
+        if command == "startDirectServoJoints" and m is None:  # its motion failed meanwhile: end the servo loop
+            self._main("stopDirectServoJoints")
+            return
+        if m is None:
+            return  # the stop that ended a failed motion
+        if command == "startDirectServoJoints":
+            m.phase, m.last_step = "streaming", None
+            if m.stop:
+                self._hold()
+        elif command == "stopDirectServoJoints":
+            if m.phase == "finishing":
+                self._arrive()
+            # else a held stop, which the readings confirm (see _drive)
+        elif self._status == "stopping":  # ptp: the segment under way has ended, or none started
+            self._confirm_stop()
+        elif command.startswith("jp_"):
+            self._main("doPTPinJS")
+        elif command == "doPTPinJS":
+            self._done = (_ARRIVED, None)  # the blocking motion: its end has no deadline
+        elif m.segments:
+            self._main(joints_line("jp", m.segments.pop(0)))
         else:
-            line = self._todo.popleft()
-        self._pending, self._deadline = line, time.monotonic() + self.timeout_s
-        self._send(line)
+            self._arrive()
 
-    def _receive(self) -> tuple[bytes, bool]:
-        """Everything readable now, and whether the peer closed the link."""
-        chunks = []
-        while True:
-            try:
-                data = self._sock.recv(65536)
-            except BlockingIOError:
-                return b"".join(chunks), False
-            except OSError:
-                return b"".join(chunks), True
-            if not data:
-                return b"".join(chunks), True
-            chunks.append(data)
+    def _drive(self, now: float) -> None:
+        """Per update: stream (servo), check the arm follows, and confirm arrivals and stops."""
+        m = self._motion
+        if m is None or self._link is None:
+            return
+        if self._stopping is not None:
+            self._ask_joints(now)
+            readings = self._stopping["readings"]
+            if self._done is None and len(readings) >= 2 and np.abs(np.subtract(readings[-1], readings[-2])).max() <= self.still_rad:
+                self._motion, self._stopping, self._status = None, None, "idle"
+            elif now >= self._stopping["deadline"]:
+                self._fail(f"stop not confirmed: the joints did not settle within {self.timeout_s:g} s")
+            return
+        if m.phase in ("streaming", "settling") and self._status == "moving":
+            dt = 0.0 if m.last_step is None else min(now - m.last_step, 0.1)  # a stalled loop does not jump
+            m.last_step = now
+            setpoint = m.follower.advance(dt, self.speed_limit)
+            if now - m.last_setpoint >= self.stream_s or m.follower.done:
+                self._link.send(joints_line("jf", setpoint))
+                m.last_setpoint = now
+            self._ask_joints(now)
+            error = float(np.abs(np.subtract(self._joints, setpoint)).max())
+            lag = self.follow_rad + self.rel_vel * float(MAX_SPEED.max()) * _LAG_S
+            if m.follower.done:
+                m.phase, m.settle_by = "settling", m.settle_by or now + self.timeout_s
+                if error <= self.arrive_rad:
+                    m.phase = "finishing"
+                    self._main("stopDirectServoJoints")
+                elif now >= m.settle_by:
+                    self._fail(f"the arm did not reach {m.pose!r} ({math.degrees(error):.2f} deg off after the path ended)")
+            elif error > lag:
+                self._fail(f"the arm does not follow the streamed target ({math.degrees(error):.1f} deg off)")
+        elif m.phase == "segment":
+            self._ask_joints(now)
 
-    def _take(self, line: str) -> None:
-        """One reply line: skip it while resynchronising, else check it against the awaited command."""
-        if self._skipping:
-            joints = _floats(line, 7)
-            if joints is not None and self._owed:
-                self._owed -= 1
-                self._joints = joints
-                if not self._owed and self._marker_sent:  # the marker's reply: back in order
-                    self._skipping = self._marker_sent = False
-                    self._pending = self._deadline = None
-            return
-        command = self._pending
-        if command is None:
-            self._fail(f"unexpected reply {line[:40]!r} with no command outstanding")
-            return
-        name = command.split("_")[0]
-        values = None
-        if self._running:  # the end of the motion doPTPinJS started
-            ok = line in ("done", "stopped")
-        elif command in (_MARKER, "Eef_pos"):
-            values = _floats(line, 7 if command == _MARKER else 6)
-            ok = values is not None
-        else:
-            ok = line == "done"
-        if not ok:
-            self._fail(f"{name} refused by the robot (nak)" if line == "nak"
-                       else f"{name}: unexpected reply {line[:40]!r}")
-            return
-        if self._running:
-            self._motion = "arrived" if line == "done" else "idle"
-            self._running = False
-            self._todo.extend((_MARKER, "Eef_pos"))  # where it really is now
-        elif command == "doPTPinJS":  # accepted: the motion's end comes when it comes
-            self._running, self._deadline = True, None
-            return
-        elif command == _MARKER:
-            self._joints = values
-        elif command == "Eef_pos":
-            self._eef = values
-        elif command in ("startHandGuiding", "endHandGuiding"):
-            self._hand = command == "startHandGuiding"
-        self._pending = self._deadline = None
+    def _hold(self) -> None:
+        """Servo stop: the latest reading becomes the target, then the servo loop ends."""
+        self._link.send(joints_line("jf", self._joints))
+        self._main("stopDirectServoJoints")
+        self._confirm_stop()
+
+    def _confirm_stop(self) -> None:
+        self._status = "stopping"
+        self._stopping = {"readings": [], "deadline": time.monotonic() + self.timeout_s}
+
+    def _segments(self, path: JointPath) -> list[np.ndarray]:
+        """PTP targets along the path, ``segment_s`` of its time apart, the target last."""
+        n = max(1, math.ceil(path.duration_s / self.segment_s))
+        return [path.at(path.duration_s * (i + 1) / n) for i in range(n)]
+
+    def _arrive(self) -> None:
+        self._motion, self._status = None, "arrived"
 
     def _fail(self, error: str) -> None:
-        """The motion fails (the first error stays), queued commands go, and the replies are out of order."""
-        if self._motion != "failed":
-            self._motion, self._error = "failed", error
-        self._todo.clear()
-        self._pending = self._deadline = None
-        self._running = False
-        self._skipping, self._marker_sent = True, False
+        """The motion fails (the first error stays) and the arm is held: a servo motion as any stop
+        (a servo start not yet acknowledged is ended once it is: a line now could overwrite it in the
+        server's slot), a PTP at the end of its segment (whose ``done`` is still awaited)."""
+        if self._status != "failed":
+            self._error = error
+        m, self._motion, self._stopping, self._status = self._motion, None, None, "failed"
+        starting = self._done is not None and self._done[0] == "startDirectServoJoints"
+        if m is not None and m.phase in ("streaming", "settling") and self._link is not None:
+            self._link.send(joints_line("jf", self._joints))
+            self._main("stopDirectServoJoints")
+        elif self._done is not None and self._done[0] != _ARRIVED and not starting:
+            self._done = None
 
     def _lose_link(self) -> None:
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
-        self._reset_link()
-        self._motion, self._error = "failed", "link lost"
+        if self._link is not None:
+            self._link.close(farewell=False)
+            self._link = None
+        self._motion, self._stopping, self._done, self._asked = None, None, None, []
+        self._status, self._error = "failed", f"link lost: {RESTART}"
+        self._lost_at = time.monotonic()
+
+
+def _read_line(sock: socket.socket, deadline: float, buf: bytes = b"") -> tuple[str, bytes]:
+    """One line from a blocking socket by ``deadline`` (monotonic), and the bytes after it."""
+    while b"\n" not in buf:
+        sock.settimeout(max(deadline - time.monotonic(), 1e-3))
+        data = sock.recv(4096)
+        if not data:
+            raise ConnectionError("it closed the connection")
+        buf += data
+    line, _, rest = buf.partition(b"\n")
+    return line.decode("ascii", errors="replace").strip(), rest
+
+
+def _dial(host: str, port: int, timeout_s: float, sent: list[str]) -> tuple[_Link, tuple[float, ...]]:
+    """Connect and read the joints, blocking up to ``timeout_s``; RobotError in one line if not."""
+    where = f"{host}:{port}"
+    deadline = time.monotonic() + timeout_s
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout_s)
+    except OSError as exc:
+        raise RobotError(f"KUKA Sunrise server at {where} unreachable ({_reason(exc)})") from None
+    try:
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sent.append(_JOINTS)
+        sock.sendall(f"{_JOINTS}\n".encode())
+        line, rest = _read_line(sock, deadline)
+        joints = _floats(line, 7)
+        if joints is None:
+            raise ValueError(f"it answered {line[:40]!r}")
+    except TimeoutError:
+        reason = f"no reply within {timeout_s:g} s"
+    except (OSError, ValueError) as exc:
+        reason = _reason(exc)
+    else:
+        sock.setblocking(False)
+        return _Link(sock, rest, sent), joints
+    sock.close()
+    raise RobotError(f"KUKA Sunrise server at {where} did not answer {_JOINTS} ({reason})")

@@ -24,8 +24,10 @@ joints at 0 it is parallel to the base frame. ``Pose.position``/``rpy`` are this
 in the base frame: the flange points down with joint 7 near 0 at rpy (pi, 0, pi), the same
 rotation as (0, pi, 0); rpy (pi, 0, 0) also points down but needs joint 7 near its 175 deg limit.
 
-It is a kinematic simulation: joints are set with ``resetJointState`` along a synchronized
-joint-space PTP; nothing is stepped, so there is no gravity, dynamics or collision checking.
+It is a kinematic simulation: joints are set with ``resetJointState`` to the setpoints of the
+same planned trajectory the KUKA client streams (:mod:`~pipeline.runtime.robots.trajectory`,
+slowed by the same speed scale); nothing is stepped, so there is no gravity, dynamics or
+collision checking.
 """
 
 from __future__ import annotations
@@ -36,7 +38,6 @@ import os
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,7 @@ from matplotlib.image import imsave
 
 from pipeline.fileio import write_atomic
 from pipeline.runtime.robots.base import Pose, RobotError, RobotState
+from pipeline.runtime.robots.trajectory import MAX_SPEED, Follower, JointPath
 
 
 @contextlib.contextmanager
@@ -65,7 +67,6 @@ with _quiet_stderr():
     import pybullet_data
 
 LIMITS = np.radians([170, 120, 170, 120, 170, 120, 175])  # R800 joint limits, +/- (rad)
-MAX_SPEED = np.radians([98, 98, 100, 130, 140, 180, 180])  # R800 max joint speeds (rad/s)
 REST = np.radians([0, 30, 0, -60, 0, 60, 0])  # the start pose, and the IK seed and rest pose
 # Joint 6 axis to the flange face, as the brief gives it for the Medien-Flansch elektrisch.
 # KUKA's data sheet gives the same 0.126 m for the bare A7 output flange; a media flange
@@ -74,7 +75,6 @@ FLANGE_M = 0.126
 POSITION_TOL_M = 0.005
 ORIENTATION_TOL = math.radians(3)
 IK_ROUNDS = 20
-PEAK_SPEED = 15 / 8  # minimum-jerk peak speed over mean speed
 
 _JOINT_XYZ = {"lbr_iiwa_joint_2": "0 0 0.1825", "lbr_iiwa_joint_3": "0 0.1845 0"}
 _MESH_SCALE = {"lbr_iiwa_link_1": "1 1 0.9012", "lbr_iiwa_link_2": "1 0.9022 1"}  # new / old length
@@ -108,31 +108,16 @@ def r800_urdf() -> str:
     return ET.tostring(robot, encoding="unicode")
 
 
-def _min_jerk(tau: float) -> float:
-    """Progress 0..1 of a rest-to-rest minimum-jerk profile at time fraction ``tau`` in 0..1."""
-    return tau**3 * (10 - 15 * tau + 6 * tau**2)
-
-
 def _angle_between(q1: tuple[float, ...], q2: tuple[float, ...]) -> float:
     """Rotation angle (rad) between two unit quaternions."""
     return 2 * math.acos(min(1.0, abs(float(np.dot(q1, q2)))))
 
 
-@dataclass
-class _Motion:
-    """A PTP under way: from ``start`` to ``target`` (rad) in ``duration_s``."""
-
-    start: np.ndarray
-    target: np.ndarray
-    duration_s: float
-    t0: float | None = None  # set by the first update after move_to
-
-
 class SimRobot:
-    """The R800 in its own pybullet client; motions are synchronized minimum-jerk PTPs.
+    """The R800 in its own pybullet client, following planned joint paths on the runtime clock.
 
-    A motion's clock starts at the first ``update`` after ``move_to``; it lasts so long that
-    the slowest joint peaks at ``rel_vel`` times its max speed, and ends exactly on target.
+    A motion's clock starts at the first ``update`` after ``move_to``; each update advances the
+    path by the time since the last one (slowed to ``speed_limit``), and it ends exactly on target.
     """
 
     def __init__(self, rel_vel: float = 0.2, name: str = "sim") -> None:
@@ -145,7 +130,9 @@ class SimRobot:
         self._flange = -1
         self._q = REST.copy()
         self._flange_pose: tuple[tuple[float, ...], tuple[float, ...]] | None = None
-        self._motion: _Motion | None = None
+        self.speed_limit = math.inf  # m/s at the arm's fastest point, set by the speed-and-separation monitor
+        self._motion: Follower | None = None
+        self._last_update: float | None = None
         self._status = "idle"
         self._pose: str | None = None
         self._error: str | None = None
@@ -182,8 +169,7 @@ class SimRobot:
         except RobotError as e:
             self._motion, self._status, self._pose, self._error = None, "failed", pose.name, str(e)
             raise
-        duration = PEAK_SPEED * float(np.max(np.abs(target - self._q) / (self.rel_vel * MAX_SPEED)))
-        self._motion = _Motion(self._q.copy(), target, duration)
+        self._motion, self._last_update = Follower(JointPath.plan(self._q, target, self.rel_vel)), None
         self._status, self._pose, self._error = "moving", pose.name, None
 
     def hand_guiding(self, on: bool) -> None:
@@ -196,18 +182,15 @@ class SimRobot:
             self._motion, self._status = None, "idle"
 
     def update(self, now_s: float) -> None:
-        """Set the joints to where the motion profile is at ``now_s``."""
+        """Set the joints to the path's setpoint ``now_s`` minus the last update later (scaled)."""
         m = self._motion
         if m is None or self._client is None:
             return
-        if m.t0 is None:
-            m.t0 = now_s
-        tau = (now_s - m.t0) / m.duration_s if m.duration_s > 0 else 1.0
-        if tau >= 1:
-            self._apply(m.target)
+        dt = 0.0 if self._last_update is None else now_s - self._last_update
+        self._last_update = now_s
+        self._apply(m.advance(dt, self.speed_limit))
+        if m.done:
             self._motion, self._status = None, "arrived"
-        else:
-            self._apply(m.start + _min_jerk(max(tau, 0.0)) * (m.target - m.start))
 
     def state(self) -> RobotState:
         """Joints (rad) and, when connected, the flange pose in ``extra`` (position m, rpy rad)."""
