@@ -1,6 +1,7 @@
 # A worker brings himself to the station and asks for the screwdriver (paper section 3, Fig. 5):
 # Attention, select BRING, validate, select TOOLS, validate, select the screwdriver, validate;
-# the robot brings it. Gestures are the default mapping's (pipeline/data/gestures/default.yaml).
+# the robot brings it while the worker waits aside (the station is within the arm's reach), and the
+# worker comes back for it. Gestures are the default mapping's (pipeline/data/gestures/default.yaml).
 name: bring-tool
 subject: A
 steps:
@@ -18,5 +19,5 @@ steps:
   - {do: SG7, when: offer screwdriver}
   - rest
   - {do: SG2, when: validate screwdriver}
-  - rest
-  - {when: robot arrived, wait: 1.0}
+  - aside                                   # clear of the arm while it moves
+  - {do: ready, when: robot arrived}        # back to the station for the screwdriver

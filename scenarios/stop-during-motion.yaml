@@ -17,7 +17,7 @@ steps:
   - {do: SG7, when: offer hex key}
   - rest
   - {do: SG2, when: validate hex key}
-  - rest
+  - aside                                   # clear of the arm while it moves
   - {do: SG4, when: robot moving, hold_s: 2.0}  # stop sign while the robot moves
   - rest
   - {when: state idle, wait: 1.0}

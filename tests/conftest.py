@@ -184,6 +184,35 @@ def deploy_workspace(gesture_workspace, tmp_path_factory) -> Path:
     return built_once(tmp_path_factory, "deploy", build)
 
 
+def run_scenario(ws: Path, script_name: str, robot, config=None, **kw):
+    """``scenarios/<script_name>`` acted out by the simulated worker (seed 0) against ``robot`` with
+    the workspace's bundle, as ``hri deploy`` runs it: (runtime, stats, transcript entries)."""
+    import io
+    import json
+
+    from pipeline.runtime import load_bundle
+    from pipeline.runtime.deploy import DeployConfig, Runtime
+    from pipeline.runtime.script import ScriptRunner, load_script
+    from pipeline.runtime.tasks import load_mapping, load_tasks
+    from pipeline.sim.source import SimSource
+
+    bundle = load_bundle(ws / "artifacts/bundles/hri-1.0.0.onnx")
+    seg = bundle.manifest["segmentation"]
+    script = load_script(ROOT / "scenarios" / script_name)
+    source = SimSource(script.subject, seed=0)
+    transcript = io.StringIO()
+    runtime = Runtime(bundle, source, robot, load_tasks(), load_mapping(), seg["thresholds"], seg["w"], seg["k_s"],
+                      transcript=transcript, script=ScriptRunner(script, source.cue),
+                      config=config or DeployConfig(max_s=150), **kw)
+    stats = runtime.run()
+    return runtime, stats, [json.loads(line) for line in transcript.getvalue().splitlines()]
+
+
+def causes(entries: list[dict]) -> list[tuple[str, str]]:
+    """The (source, target) of every PRTM transition in a transcript."""
+    return [(e["source"], e["target"]) for e in entries if e["type"] == "transition"]
+
+
 #: Inputs to the PRTM other than commands, for the property tests: a timer tick, the robot
 #: arriving at its target, the robot link failing, the safety condition clearing.
 PRTM_EVENTS = ("tick", "arrive", "fault", "clear")

@@ -7,9 +7,8 @@ import time
 
 import numpy as np
 import pytest
-from conftest import PRTM_EVENTS, invoke_hri, prtm_event
+from conftest import PRTM_EVENTS, causes, invoke_hri, prtm_event, run_scenario
 from chromium import dump_dom
-from fake_kst import FakeKstServer
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -20,7 +19,7 @@ from pipeline.runtime.link import MAX_LINE, GestureClient, PrtmServer
 from pipeline.runtime.prtm import STATES, Prtm
 from pipeline.runtime.robots import open_robot
 from pipeline.runtime.robots.base import RobotState
-from pipeline.runtime.safety import FrameWatchdog, Separation
+from pipeline.runtime.safety import FrameWatchdog
 from pipeline.runtime.screen import Screen
 from pipeline.runtime.script import ScriptRunner, load_script, parse_script
 from pipeline.runtime.tasks import (
@@ -145,6 +144,7 @@ def test_a_robot_fault_is_a_safe_stop_until_cleared_and_then_needs_a_new_validat
     assert p.state == "idle"
     p.command("initialize", 9.0)
     p.command("validation", 10.0)  # the robot moves home
+    p.robot(RobotState(True, "moving", pose="home"), 11.0)
     p.robot(RobotState(True, "failed", error="doPTPinJS refused (nak)"), 12.0)  # a fault on a live link
     assert p.state == "safe"
     p.gesture("SG4", 13.0)  # Stop acknowledges it
@@ -252,10 +252,7 @@ def test_a_network_bind_needs_a_token():
 
 # -- safety ---------------------------------------------------------------------------------
 
-def test_separation_has_hysteresis_and_the_watchdog_trips_on_silence():
-    s = Separation(0.2, 0.1)
-    assert [s.update(d) for d in (0.6, 0.19, 0.25, 0.29, 0.31, 0.5)] == [None, "trip", None, None, "clear", None]
-    assert Separation().update(float("nan")) == "trip"
+def test_the_watchdog_trips_on_silence():
     w = FrameWatchdog(0.2)
     assert w.frames([0, 40_000_000], 0.0) is None and w.check(0.15) is None and w.check(0.25) == "trip"
     assert w.frames([80_000_000], 0.3) == "clear"
@@ -263,19 +260,6 @@ def test_separation_has_hysteresis_and_the_watchdog_trips_on_silence():
 
 
 # -- scenarios end to end -------------------------------------------------------------------
-
-def _run(ws, script_name, robot, config=DeployConfig(max_s=150), **kw):
-    bundle = load_bundle(ws / "artifacts/bundles/hri-1.0.0.onnx")
-    seg = bundle.manifest["segmentation"]
-    script = load_script(SCENARIOS / script_name)
-    source = SimSource(script.subject, seed=0)
-    transcript = io.StringIO()
-    runtime = Runtime(bundle, source, robot, load_tasks(), load_mapping(), seg["thresholds"], seg["w"], seg["k_s"],
-                      transcript=transcript, script=ScriptRunner(script, source.cue), config=config, **kw)
-    stats = runtime.run()
-    entries = [json.loads(line) for line in transcript.getvalue().splitlines()]
-    return runtime, stats, entries
-
 
 def _flange(joints):
     """Where the R800's flange is at ``joints`` (the robot under test is disconnected by now)."""
@@ -286,16 +270,12 @@ def _flange(joints):
     return np.asarray(position)
 
 
-def _causes(entries):
-    return [(e["source"], e["target"]) for e in entries if e["type"] == "transition"]
-
-
 def test_a_scripted_worker_gets_the_screwdriver_from_the_simulated_iiwa(deploy_workspace, tmp_path):
     robot = open_robot("sim", 0.1)
     snapshot = tmp_path / "iiwa.png"
-    runtime, stats, entries = _run(deploy_workspace, "bring-tool.yaml", robot, snapshot=snapshot)
+    runtime, stats, entries = run_scenario(deploy_workspace, "bring-tool.yaml", robot, snapshot=snapshot)
     assert runtime.script.done and runtime.now < 100
-    assert _causes(entries) == [("idle", "offering"), ("offering", "validating"), ("validating", "offering"),
+    assert causes(entries) == [("idle", "offering"), ("offering", "validating"), ("validating", "offering"),
                                 ("offering", "validating"), ("validating", "offering"), ("offering", "validating"),
                                 ("validating", "moving"), ("moving", "idle")]
     moves = [e for e in entries if e["type"] == "robot" and e["command"] == "move"]
@@ -314,36 +294,19 @@ def test_a_simulated_session_gives_the_same_transcript_every_time(deploy_workspa
     wall-clock check is switched off, as the README excepts it: a 200 ms stall of a loaded machine
     on a pass without frames would trip it."""
     config = DeployConfig(max_s=150, frame_timeout_s=float("inf"))
-    first, second = (_run(deploy_workspace, "bring-tool.yaml", open_robot("dry"), config)[2] for _ in range(2))
+    first, second = (run_scenario(deploy_workspace, "bring-tool.yaml", open_robot("dry"), config)[2] for _ in range(2))
     assert {"gesture", "transition", "say", "robot"} <= {e["type"] for e in first}
     assert first == second
 
 
 def test_stop_during_the_motion_stops_the_robot_short_of_its_target(deploy_workspace):
     robot = open_robot("sim", 0.1)
-    runtime, _, entries = _run(deploy_workspace, "stop-during-motion.yaml", robot)
+    runtime, _, entries = run_scenario(deploy_workspace, "stop-during-motion.yaml", robot)
     commands = [e["command"] for e in entries if e["type"] == "robot"]
     assert commands[-2:] == ["move", "stop"] or commands[-3:-1] == ["move", "stop"]
     state = robot.state()
     assert state.motion == "idle" and state.pose == "hex_key" and runtime.prtm.state == "idle"
     assert np.linalg.norm(_flange(state.joints) - load_tasks().poses["hex_key"].position) > 0.05
-
-
-def test_the_same_scenario_against_the_kuka_sunrise_protocol(deploy_workspace):
-    with FakeKstServer(motion_s=0.2) as server:
-        robot = open_robot(f"kst://127.0.0.1:{server.port}", 0.1)
-        runtime, _, entries = _run(deploy_workspace, "bring-tool.yaml", robot)
-        deadline = time.monotonic() + 5
-        while "end" not in server.received and time.monotonic() < deadline:  # the server thread reads the last line
-            time.sleep(0.01)
-        received = list(server.received)
-    joints = load_tasks().poses["screwdriver"].joints
-    jp = "jp_" + "".join(f"{q!r}_" for q in joints)
-    assert received[0] == "getJointsPositions"
-    start = received.index("jRelVel_0.1_")
-    assert received[start:start + 3] == ["jRelVel_0.1_", jp, "doPTPinJS"]
-    assert received.count("doPTPinJS") == 1 and received[-1] == "end"
-    assert ("moving", "idle") in _causes(entries)
 
 
 def test_deploy_command_writes_transcript_recording_and_refuses_bad_input(deploy_workspace, tmp_path, partial_file):
@@ -407,27 +370,3 @@ def test_the_live_runtime_imports_nothing_from_training():
             "heavy = {'torch', 'sklearn', 'deap', 'pandas', 'skl2onnx', 'aeon'} & set(sys.modules); assert not heavy, heavy")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
-
-
-def test_a_dropped_robot_link_is_a_safe_stop_then_a_reconnect_2_s_later_and_nothing_is_resent(deploy_workspace):
-    bundle = load_bundle(deploy_workspace / "artifacts/bundles/hri-1.0.0.onnx")
-    seg = bundle.manifest["segmentation"]
-    steps = list(load_script(SCENARIOS / "bring-tool.yaml").steps[:-1]) + [parse_script({"steps": [{"wait": 8.0}]}, "s").steps[0]]
-    script = type(load_script(SCENARIOS / "bring-tool.yaml"))("drop", "A", tuple(steps))
-    source = SimSource("A", seed=0)
-    transcript = io.StringIO()
-    with FakeKstServer(mode="drop") as server:
-        robot = open_robot(f"kst://127.0.0.1:{server.port}", 0.1)
-        runtime = Runtime(bundle, source, robot, load_tasks(), load_mapping(), seg["thresholds"], seg["w"], seg["k_s"],
-                          transcript=transcript, script=ScriptRunner(script, source.cue), config=DeployConfig(max_s=150))
-        runtime.run()
-        received, connections = list(server.received), server.connections
-    entries = [json.loads(line) for line in transcript.getvalue().splitlines()]
-    assert ("moving", "safe") in _causes(entries) and ("safe", "idle") in _causes(entries)
-    assert any(e["type"] == "say" and e["text"].startswith("Safety stop") for e in entries)
-    assert received.count("doPTPinJS") == 1 and connections >= 2  # reconnected, never resent
-    assert runtime.prtm.state == "idle"
-    fault = next(e["t"] for e in entries if e["type"] == "transition" and e["target"] == "safe")
-    retry = next(e["t"] for e in entries if e["type"] == "robot" and e["command"] == "reconnect")
-    # the first attempt: at the first pass 2 s (runtime clock) after the fault
-    assert 2.0 <= round(retry - fault, 3) <= 2.0 + DeployConfig().frame_s, (fault, retry)

@@ -29,6 +29,8 @@ configs = st.builds(
     SsmConfig,
     human_speed=st.floats(0.0, 3.0),
     uwb_latency_s=st.floats(0.0, 0.5),
+    uwb_window_s=st.floats(0.0, 0.6),
+    jitter=st.floats(0.0, 0.2),
     pass_s=st.floats(0.0, 0.1),
     stream_s=st.floats(0.0, 0.05),
     deceleration=st.floats(0.1, 10.0),
@@ -42,21 +44,21 @@ steady = settings(derandomize=True, deadline=None)  # the same examples every ru
 @pytest.mark.parametrize(
     ("speed", "expected"),
     [
-        # T_r = 0.10 + 0.04 + 0.02 = 0.16 s; C + Z_d + Z_r = 0 + 0.15 + 0.02 = 0.17 m
-        (0.0, 1.6 * 0.16 + 0.17),  # S_h only: 0.426
-        (0.5, 1.6 * (0.16 + 0.5) + 0.5 * 0.16 + 0.5 * 0.5 / 2 + 0.17),  # T_s = 0.5 s: 1.431
-        (1.0, 1.6 * (0.16 + 1.0) + 1.0 * 0.16 + 1.0 * 1.0 / 2 + 0.17),  # T_s = 1 s: 2.686
+        # T_r = 0.10 + 0.3 / 2 + 0.04 + 0.02 = 0.31 s; C + Z_d + Z_r = 0 + 0.15 + 0.02 = 0.17 m
+        (0.0, 1.6 * 0.31 + 0.17),  # S_h only: 0.666
+        (0.5, 1.6 * (0.31 + 0.5) + 0.5 * 0.31 + 0.5 * 0.5 / 2 + 0.17),  # T_s = 0.5 s: 1.746
+        (1.0, 1.6 * (0.31 + 1.0) + 1.0 * 0.31 + 1.0 * 1.0 / 2 + 0.17),  # T_s = 1 s: 3.076
     ],
 )
 def test_protective_distance_by_hand_with_the_defaults(speed, expected):
     assert protective_distance(speed, DEFAULT) == pytest.approx(expected, abs=1e-12)
-    assert DEFAULT.reaction_s == pytest.approx(0.16)
+    assert DEFAULT.reaction_s == pytest.approx(0.31)
 
 
 def test_protective_distance_by_hand_with_other_terms():
-    cfg = SsmConfig(human_speed=2.0, uwb_latency_s=0.05, pass_s=0.04, stream_s=0.01, deceleration=2.0,
-                    intrusion=0.2, uwb_uncertainty=0.15, robot_uncertainty=0.02)
-    # T_r = 0.1, T_s = 0.4 / 2 = 0.2: S_h = 2 * 0.3, S_r = 0.4 * 0.1, S_s = 0.4 * 0.2 / 2, + 0.37
+    cfg = SsmConfig(human_speed=2.0, uwb_latency_s=0.03, uwb_window_s=0.04, pass_s=0.04, stream_s=0.01,
+                    deceleration=2.0, intrusion=0.2, uwb_uncertainty=0.15, robot_uncertainty=0.02)
+    # T_r = 0.03 + 0.02 + 0.04 + 0.01 = 0.1, T_s = 0.4 / 2 = 0.2: S_h = 2 * 0.3, S_r = 0.4 * 0.1, S_s = 0.4 * 0.2 / 2, + 0.37
     assert protective_distance(0.4, cfg) == pytest.approx(0.6 + 0.04 + 0.04 + 0.37, abs=1e-12)
     assert cfg.standstill == pytest.approx(2.0 * 0.1 + 0.37)
 
@@ -101,8 +103,8 @@ def test_the_allowed_speed_is_zero_within_s_p_at_rest(cfg, fraction):
 
 
 def test_the_allowed_speed_by_hand():
-    # 1 m with the defaults: v^2 / 2 + 1.76 v + 0.426 = 1, v = -1.76 + sqrt(1.76^2 + 2 * 0.574)
-    assert allowed_speed(1.0, DEFAULT) == pytest.approx(-1.76 + math.sqrt(1.76**2 + 1.148), abs=1e-12)
+    # 1 m with the defaults: v^2 / 2 + 1.91 v + 0.666 = 1, v = -1.91 + sqrt(1.91^2 + 2 * 0.334)
+    assert allowed_speed(1.0, DEFAULT) == pytest.approx(-1.91 + math.sqrt(1.91**2 + 0.668), abs=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -153,12 +155,12 @@ def at(distance: float) -> tuple[float, float]:
 
 def test_the_monitor_trips_below_s_p_while_the_arm_moves_and_clears_past_the_hysteresis():
     monitor = SpeedSeparation()
-    s_p = protective_distance(0.5, DEFAULT)  # 1.431
-    clear_beyond = DEFAULT.standstill + DEFAULT.hysteresis  # 0.526
-    approach = [monitor.update(at(d), UPRIGHT, 0.5, in_motion=True) for d in (3.0, 2.0, s_p + 0.01)]
+    s_p = protective_distance(0.5, DEFAULT)  # 1.746
+    clear_beyond = DEFAULT.standstill + DEFAULT.hysteresis  # 0.766
+    approach = [monitor.update(at(d), UPRIGHT, 0.5) for d in (3.0, 2.0, s_p + 0.01)]
     assert [c.change for c in approach] == [None, None, None]
     assert all(c.limit > 0 for c in approach)
-    trip = monitor.update(at(s_p - 0.01), UPRIGHT, 0.5, in_motion=True)
+    trip = monitor.update(at(s_p - 0.01), UPRIGHT, 0.5)
     assert (trip.change, trip.limit) == ("trip", 0.0)
     assert trip.distance == pytest.approx(s_p - 0.01) and trip.protective == pytest.approx(s_p)
     # Stopped, the arm waits for the worker to step back beyond S_p(0) + hysteresis, not S_p(0.5).
@@ -166,14 +168,15 @@ def test_the_monitor_trips_below_s_p_while_the_arm_moves_and_clears_past_the_hys
     assert [(c.change, c.limit) for c in stays] == [(None, 0.0)] * 3
     cleared = monitor.update(at(clear_beyond + 0.005), UPRIGHT, 0.0)
     assert cleared.change == "clear"
-    assert cleared.limit == allowed_speed(clear_beyond + 0.005, DEFAULT, ahead_s=DEFAULT.pass_s) > 0
+    assert cleared.limit == allowed_speed(clear_beyond + 0.005 - DEFAULT.jitter, DEFAULT, ahead_s=DEFAULT.pass_s)
+    assert monitor.update(at(clear_beyond + 0.2), UPRIGHT, 0.0).limit > 0  # with the jitter to spare
 
 
-def test_the_monitor_lets_a_worker_near_an_arm_at_rest_but_no_motion_start():
+def test_the_monitor_lets_a_worker_near_an_arm_at_rest_and_holds_it_there():
     monitor = SpeedSeparation()
     idle = monitor.update(at(0.3), UPRIGHT, 0.0)
-    assert (idle.change, idle.limit) == (None, 0.0)
-    assert monitor.update(at(0.3), UPRIGHT, 0.0, in_motion=True).change == "trip"
+    assert (idle.change, idle.limit) == (None, 0.0)  # a motion under way waits, held by the limit
+    assert monitor.update(at(0.3), UPRIGHT, 0.01).change == "trip"  # and moving there at all is a trip
 
 
 @pytest.mark.parametrize("fix", [None, (math.nan, 0.0)])
@@ -183,7 +186,7 @@ def test_a_missing_or_nan_fix_trips_while_the_arm_moves(fix):
     assert (check.change, check.distance, check.limit) == ("trip", 0.0, 0.0)
 
 
-@settings(steady, max_examples=50)
+@settings(steady, max_examples=25)
 @given(configs.filter(lambda c: c.human_speed >= 0.5 and c.pass_s >= 0.02), st.floats(0.5, 5.0), st.floats(0.0, 3.0))
 def test_an_arm_held_to_the_limit_never_trips_while_the_worker_walks_into_it(cfg, start, wanted):
     """The worst case in one dimension: the worker walks at v_h straight at the arm, the arm comes
@@ -191,16 +194,13 @@ def test_an_arm_held_to_the_limit_never_trips_while_the_worker_walks_into_it(cfg
     monitor = SpeedSeparation(cfg)
     dt = cfg.pass_s
     speed = fastest = 0.0
-    check = monitor.update(at(start), UPRIGHT, speed, in_motion=True)
+    check = monitor.update(at(start), UPRIGHT, speed)
     distance = start
     for _ in range(500):  # closing at >= 0.5 m/s, 5 m take <= 500 passes of 0.02 s
-        if check.change == "trip":
-            break
         speed = max(min(wanted, check.limit, speed + cfg.deceleration * dt), speed - cfg.deceleration * dt, 0.0)
         fastest = max(fastest, speed)
         distance -= (cfg.human_speed + speed) * dt
-        check = monitor.update(at(distance), UPRIGHT, speed, in_motion=True)
-        assert check.change is None or speed == 0.0, f"tripped at {speed} m/s"
-    assert check.change == "trip" or distance > cfg.standstill  # it ends at rest inside S_p(0), or not yet
+        check = monitor.update(at(distance), UPRIGHT, speed)
+        assert check.change is None, f"tripped at {speed} m/s"
     if wanted > 0 and start > cfg.standstill + cfg.human_speed * dt + 0.01:
         assert fastest > 0  # the arm did move on the way

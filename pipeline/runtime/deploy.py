@@ -24,8 +24,9 @@ from pipeline.frames import Annotation, Batch
 from pipeline.runtime.link import GestureClient, PrtmServer
 from pipeline.runtime.prtm import Prtm
 from pipeline.runtime.recognizer import Gesture, Recognizer, RecognizerConfig
-from pipeline.runtime.robots.base import Robot, RobotError
-from pipeline.runtime.safety import FrameWatchdog, Separation
+from pipeline.runtime.robots.base import Robot, RobotError, RobotState
+from pipeline.runtime.safety import FrameWatchdog
+from pipeline.runtime.ssm import SpeedSeparation, SsmConfig, link_speed
 from pipeline.runtime.script import ScriptRunner, event_text
 from pipeline.runtime.tasks import Mapping, Tasks
 
@@ -35,12 +36,12 @@ class DeployConfig:
     """Knobs of the live loop: recognition gates, safety limits, how long to run."""
 
     recognizer: RecognizerConfig = RecognizerConfig()
-    separation_m: float = 0.2
+    ssm: SsmConfig = SsmConfig()  # speed and separation monitoring (ISO/TS 15066)
+    uwb_timeout_s: float = 0.5  # a fix older than this is no fix: the arm may not move
     frame_timeout_s: float = 0.2
     frame_s: float = 0.04
     max_s: float | None = None  # stop after this much runtime (None: until the script ends or Ctrl-C)
     linger_s: float = 1.0  # after the script's last step
-    reconnect_s: float = 2.0  # between attempts to get a lost robot link back
 
 
 @dataclass
@@ -87,7 +88,9 @@ class Runtime:
         immediate = tuple(mapping.commands[c] for c in ("stop",) if "+" not in mapping.commands[c])
         self.recognizer_config = RecognizerConfig(**{**vars(config.recognizer), "immediate": immediate})
         self.thresholds, self.w, self.k_s = thresholds, w, k_s
-        self.separation = Separation(config.separation_m)
+        self.ssm = SpeedSeparation(config.ssm)
+        self._fixes: list[tuple[float, np.ndarray]] = []  # the UWB fixes of the monitor's window: runtime time, x y
+        self._arm: tuple[float, tuple[float, ...]] | None = None  # the arm's joints at the last pass
         self.watchdog = FrameWatchdog(config.frame_timeout_s)
         self.stats = Stats()
         self.server: PrtmServer | None = None
@@ -99,7 +102,7 @@ class Runtime:
         self._shown: dict[str, Any] | None = None
         self._wall_batch = 0.0
         self._reasons: set[str] = set()
-        self._reconnect_at: float | None = None  # when the robot link was lost, or last tried
+        self._robot_seen = RobotState(True)  # the robot's state at the last pass
 
     # -- life cycle -------------------------------------------------------------------------
 
@@ -109,6 +112,8 @@ class Runtime:
         self.mapping.check({k: list(v) for k, v in self.bundle.labels.items()})
         self.recognizer = Recognizer(self.bundle, self.source.layout, self.thresholds, self.w, self.k_s, self.recognizer_config)
         self.robot.connect()
+        mode = self.robot.state().extra.get("mode")
+        self._log("robot", command="connect", **({"mode": mode} if mode else {}))
         self.server = PrtmServer()
         self.client = GestureClient(*self.server.address)
         self.server.accepts = self.prtm.accepted_gestures()
@@ -155,7 +160,7 @@ class Runtime:
             self.now = (stamps[-1] - self.t0_ns) / 1e9
         if self.writer is not None:
             self.writer.write(batch)
-        self._safety(batch, stamps, wall)
+        self._safety(stamps, wall)
         accepts = set(self.server.accepts)
         for g in self.recognizer.push(batch):
             self.stats.gestures += 1
@@ -171,10 +176,10 @@ class Runtime:
                 self.stats.reaction_ms.append((time.perf_counter() - wall) * 1e3)
         self.prtm.tick(self.now)
         self.robot.update(self.now)
+        self._separation(batch)
         state = self.robot.state()
+        self._robot_changes(state)
         self.prtm.robot(state, self.now)
-        if not state.connected:
-            self._reconnect()
         self._effects()
         self.server.accepts = self.prtm.accepted_gestures()
         if self.script is not None:
@@ -185,30 +190,46 @@ class Runtime:
             self.stats.frames += len(stamps)
             self.stats.frame_ms.append((time.perf_counter() - wall) * 1e3 / len(stamps))
 
-    def _reconnect(self) -> None:
-        """Try to get the robot link back ``reconnect_s`` after it was lost, then every ``reconnect_s``
-        (the safe stop stays on the screen and in speech meanwhile); the PRTM leaves ``safe`` only then."""
-        if self._reconnect_at is None:  # just lost
-            self._reconnect_at = self.now
-            return
-        if self.now - self._reconnect_at < self.config.reconnect_s:
-            return
-        self._reconnect_at = self.now
-        try:
-            self.robot.connect()
-        except RobotError as exc:
-            self._log("robot", command="reconnect", error=str(exc))
-            return
-        self._log("robot", command="reconnect")
-        self._reconnect_at = None
-        self._clear("robot link back")
+    def _robot_changes(self, state: RobotState) -> None:
+        """Log what the robot itself reports: a stop its joint readings confirmed, and its link coming
+        back (a robot reconnects by itself, KST once its app answers again); the PRTM leaves ``safe``
+        only on the latter."""
+        seen, self._robot_seen = self._robot_seen, state
+        if seen.motion == "stopping" and state.motion == "idle":
+            self._log("robot", command="stop confirmed", joints=[round(q, 5) for q in state.joints])
+        if not seen.connected and state.connected:
+            self._log("robot", command="reconnect")
+            self._clear("robot link back")
 
-    def _safety(self, batch: Batch, stamps: list[int], wall: float) -> None:
-        """The frame watchdog and the separation monitor: a trip is a safe stop, a clear may end it."""
+    def _safety(self, stamps: list[int], wall: float) -> None:
+        """The frame watchdog: a trip is a safe stop, a clear may end it."""
         self._trip(self.watchdog.frames(stamps, wall) if stamps else self.watchdog.check(wall), "sensor frames stopped")
+
+    def _separation(self, batch: Batch) -> None:
+        """Speed and separation monitoring, right after the robot's update (its joints are this
+        pass's): a trip is a safe stop, a clear may end it, and the speed limit goes to the robot."""
+        state = self.robot.state()
+        if len(state.joints) != 7:
+            return  # no arm to keep the worker from (the dry robot)
+        joints, arm, self._arm = state.joints, self._arm, (self.now, state.joints)
+        speed = link_speed(arm[1], joints, self.now - arm[0]) if arm is not None and self.now > arm[0] else 0.0
+        check = self.ssm.update(self._worker(batch), joints, speed)
+        self.robot.speed_limit = check.limit
+        if check.change is not None:
+            self._log("ssm", change=check.change, distance_m=round(check.distance, 3),
+                      protective_m=round(check.protective, 3), speed_m_s=round(speed, 3))
+        self._trip(check.change, "worker inside the protective separation distance")
+
+    def _worker(self, batch: Batch) -> np.ndarray | None:
+        """Where the worker is for the monitor: the mean of every fix of the last ``uwb_window_s``;
+        None once the newest is older than ``uwb_timeout_s`` (no fix, no motion)."""
         if batch.uwb is not None and len(batch.uwb):
-            x, y = batch.uwb.pos[-1][:2]
-            self._trip(self.separation.update(float(np.hypot(x, y))), "worker too close to the robot")
+            self._fixes += [(self.now, np.asarray(p[:2], dtype=float)) for p in batch.uwb.pos]
+        if not self._fixes or self.now - self._fixes[-1][0] > self.config.uwb_timeout_s:
+            return None
+        window = self.config.ssm.uwb_window_s
+        self._fixes = [f for f in self._fixes if self._fixes[-1][0] - f[0] <= window]
+        return np.mean([xy for _, xy in self._fixes], axis=0)
 
     def _trip(self, change: str | None, reason: str) -> None:
         if change == "trip":

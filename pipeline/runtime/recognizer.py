@@ -19,7 +19,10 @@ block w - 1 frames after the motion did (eq. 1; the block is dated back by that 
 - Classifications below ``min_confidence`` are dropped, and so is every gesture whose block
   began before the worker was in the zone (the UWB tag within ``zone_m`` of the robot base,
   section 4.1), so the walk to the station is no gesture; no UWB fix yet means outside
-  (``zone_m = inf`` switches the gate off).
+  (``zone_m = inf`` switches the gate off). The ``immediate`` SGs (Stop) are the exception:
+  a Stop counts wherever the worker is, since the worker waits outside the zone while the arm
+  moves (speed and separation monitoring keeps anyone in it from the moving arm) and a Stop
+  shown by mistake only stops the robot.
 
 A frame with a site missing or not finite counts as motion (as offline), and so does a site
 repeating its reading exactly for ``FROZEN_FRAMES`` frames (a stuck sensor or hub): a dropout
@@ -329,7 +332,7 @@ class Recognizer:
         if g.confidence < self.config.min_confidence:
             self.counters.low_confidence += 1
             return []
-        if not self._in_zone(g.start_ns):
+        if g.label not in self.config.immediate and not self._in_zone(g.start_ns):  # Stop counts anywhere
             self.counters.outside_zone += 1
             return []
         self.counters.recognised += 1

@@ -1,34 +1,13 @@
-"""Fail-safe monitors of the live runtime: human-robot separation and sensor-frame timeouts.
+"""The live runtime's sensor-frame watchdog (speed and separation monitoring is :mod:`pipeline.runtime.ssm`).
 
-Both say *stop* when in doubt: no UWB fix is no proof of distance, and a silent sensor hub
-is no proof that the worker is still. The runtime turns a trip into a PRTM safe stop, which
-only a clear condition and then a new validation leave.
+It says *stop* when in doubt: a silent sensor hub is no proof that the worker is still. The
+runtime turns a trip into a PRTM safe stop, which only a clear condition and then a new
+validation leave.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-
-
-@dataclass
-class Separation:
-    """Trips when the worker comes closer than ``limit_m`` to the robot base, clears only past
-    ``limit_m + hysteresis_m`` (so a worker standing at the limit does not toggle it)."""
-
-    limit_m: float = 0.2
-    hysteresis_m: float = 0.10
-    tripped: bool = False
-
-    def update(self, distance_m: float) -> str | None:
-        """``"trip"`` or ``"clear"`` when the state changes, else None."""
-        if not self.tripped and (distance_m < self.limit_m or math.isnan(distance_m)):
-            self.tripped = True
-            return "trip"
-        if self.tripped and distance_m > self.limit_m + self.hysteresis_m:
-            self.tripped = False
-            return "clear"
-        return None
 
 
 @dataclass

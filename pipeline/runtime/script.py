@@ -1,8 +1,9 @@
 """A scripted simulated worker: what to do, and when, so a scenario runs unattended.
 
 A script is YAML: the subject and a list of steps. A step does one thing (``do``): ``ready``
-(walk from the bench to the station, into the zone), ``walk`` (to the bench and back), ``rest``
-(arms down), or a library gesture (``SG7``, ``DG1``, ``DG3+SG6`` composed). It may wait for the
+(walk from the bench, or from aside, to the station, into the zone), ``aside`` (step to the spot
+beside the robot where a worker waits while the arm moves: clear of its paths, still in the
+zone), ``walk`` (to the bench and back), ``rest`` (arms down), or a library gesture (``SG7``, ``DG1``, ``DG3+SG6`` composed). It may wait for the
 runtime to say something first (``when``, e.g. ``offer TOOLS``, ``validate screwdriver``,
 ``robot moving``, ``robot arrived``, ``state idle``), as a worker waits for the prompt before
 acting. An offer is a passing prompt: only one made after the step before began counts (one
@@ -25,13 +26,13 @@ from pipeline.errors import UserError
 from pipeline.protocol import Step
 from pipeline.yamlfiles import read_file
 
-_HOLD = {"ready": 6.0, "walk": 14.0, "rest": 2.5, "sg": 3.0, "dg": 5.5, "composed": 9.0, "wait": 0.0}
+_HOLD = {"ready": 6.0, "aside": 5.5, "walk": 14.0, "rest": 2.5, "sg": 3.0, "dg": 5.5, "composed": 9.0, "wait": 0.0}
 _GESTURE = re.compile(r"^(SG\d+|DG\d+|DG\d+\+SG\d+)$")
 
 
 @dataclass(frozen=True)
 class ScriptStep:
-    kind: str  # ready, walk, rest, sg, dg, composed, wait
+    kind: str  # ready, aside, walk, rest, sg, dg, composed, wait
     label: str
     hold_s: float
     when: str | None = None
@@ -46,7 +47,7 @@ class Script:
 
 
 def _kind(do: str) -> str:
-    if do in ("ready", "walk", "rest"):
+    if do in ("ready", "aside", "walk", "rest"):
         return do
     if not _GESTURE.match(do):
         raise ValueError(do)
@@ -66,7 +67,7 @@ def parse_script(data: Any, source: str) -> Script:
         try:
             kind = "wait" if do is None else _kind(str(do))
         except ValueError:
-            raise UserError(f"{where}: do must be ready, walk, rest, SGn, DGn or DGn+SGm, got {do!r}") from None
+            raise UserError(f"{where}: do must be ready, aside, walk, rest, SGn, DGn or DGn+SGm, got {do!r}") from None
         hold = raw.get("wait", raw.get("hold_s", _HOLD[kind]))
         timeout = raw.get("timeout_s", 60.0)
         for key, value in (("hold_s", hold), ("timeout_s", timeout)):

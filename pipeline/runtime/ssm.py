@@ -36,6 +36,9 @@ class SsmConfig:
 
     human_speed: float = 1.6  # v_h: ISO 13855's walking speed (it takes 2.0 within 0.5 m)
     uwb_latency_s: float = 0.10  # part of T_r: the age of a UWB fix when it reaches hri
+    # The worker's position is the mean of the fixes of this long (3 at 10 Hz): their noise
+    # shrinks by sqrt(3), and the mean's lag, half the window, is part of T_r.
+    uwb_window_s: float = 0.3
     pass_s: float = 0.04  # part of T_r: one runtime pass (25 Hz sensor frames)
     stream_s: float = 0.02  # part of T_r: one setpoint of the streamed trajectory
     deceleration: float = 1.0  # a: the arm's stopping deceleration, conservative (m/s^2)
@@ -48,6 +51,9 @@ class SsmConfig:
     robot_uncertainty: float = 0.02  # Z_r: the robot's position error (joint readings, model)
     link_radius: float = 0.08  # the arm's links as capsules of this radius (m)
     hysteresis: float = 0.10  # a trip clears only this far beyond S_p(0) (m)
+    # The speed limit keeps this much more distance than S_p: what the mean fix may move from one
+    # fix to the next beyond the worker's own walking (its noise), so noise alone does not trip.
+    jitter: float = 0.05
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -60,7 +66,7 @@ class SsmConfig:
     @property
     def reaction_s(self) -> float:
         """T_r: from the worker being where they are to the robot starting to stop."""
-        return self.uwb_latency_s + self.pass_s + self.stream_s
+        return self.uwb_latency_s + self.uwb_window_s / 2 + self.pass_s + self.stream_s
 
     @property
     def standstill(self) -> float:
@@ -148,10 +154,11 @@ class Check:
 class SpeedSeparation:
     """The monitor: per pass, the worker's distance to the arm against S_p, and the speed limit.
 
-    It trips when the distance is below S_p(robot_speed) while the arm moves or a motion is
-    under way (a motion at rest with the worker inside S_p(0) cannot go on); it clears only
-    once the distance is beyond S_p(0) + hysteresis, so a worker standing at the edge does not
-    toggle it. While tripped the limit is 0. No fix, or a non-finite one, is distance 0.
+    It trips when the distance is below S_p(robot_speed) while the arm moves; an arm at rest
+    with the worker inside S_p(0) gets a limit of 0, so a motion under way waits there, held,
+    until the worker is clear. It clears only once the distance is beyond S_p(0) + hysteresis,
+    so a worker standing at the edge does not toggle it. While tripped the limit is 0. No fix,
+    or a non-finite one, is distance 0.
     """
 
     def __init__(self, config: SsmConfig | None = None) -> None:
@@ -159,21 +166,21 @@ class SpeedSeparation:
         self.tripped = False
 
     def update(self, worker_xy: tuple[float, float] | np.ndarray | None, joints: tuple[float, ...] | np.ndarray,
-               robot_speed: float, in_motion: bool = False) -> Check:
+               robot_speed: float) -> Check:
         """Check the worker at ``worker_xy`` (None: no fix) against the arm at ``joints`` (rad).
 
-        ``robot_speed`` is the arm's speed now (m/s, :func:`link_speed` of the streamed
-        setpoints); ``in_motion`` says a motion is under way even if it is at rest this pass.
-        The limit is the speed the next setpoints may have so the next pass still passes.
+        ``robot_speed`` is the arm's speed now (m/s, :func:`link_speed` of its joints over the
+        last pass; NaN counts as moving). The limit is the speed the next setpoints may have so
+        the next pass still passes with ``jitter`` to spare.
         """
         cfg = self.config
         distance = 0.0 if worker_xy is None else distance_to_arm(worker_xy, joints, cfg)
         protective = protective_distance(robot_speed, cfg)
-        moving = in_motion or not robot_speed <= 0  # a NaN speed counts as moving
+        moving = not robot_speed <= 0  # a NaN speed counts as moving
         change = None
         if not self.tripped and moving and distance < protective - _ROUNDING_M:
             self.tripped, change = True, "trip"
         elif self.tripped and distance > cfg.standstill + cfg.hysteresis:
             self.tripped, change = False, "clear"
-        limit = 0.0 if self.tripped else allowed_speed(distance, cfg, ahead_s=cfg.pass_s)
+        limit = 0.0 if self.tripped else allowed_speed(distance - cfg.jitter, cfg, ahead_s=cfg.pass_s)
         return Check(distance, protective, limit, change)

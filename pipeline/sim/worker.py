@@ -21,7 +21,7 @@ import numpy as np
 from pipeline.errors import UserError
 from pipeline.protocol import Step
 from pipeline.sim.body import POSE_SLICE, STATE
-from pipeline.sim.cell import BENCH, STATION, facing_robot
+from pipeline.sim.cell import ASIDE, BENCH, STATION, facing_robot
 from pipeline.sim.library import Library
 from pipeline.sim.motion import CHANNELS, GAIN, Hold, Ramp, Shake, Spline, Timeline, Walk, Wander
 from pipeline.sim.subjects import Subject
@@ -51,7 +51,7 @@ class Worker:
         self._neutral = True  # resting in a neutral pose, so a step asking for one keeps it
         self._hurry = 1.0
         self._plans: dict[str, Callable[[Step], None]] = {
-            "ready": self._ready, "walk": self._walk, "rest": self._rest,
+            "ready": self._ready, "aside": self._aside, "walk": self._walk, "rest": self._rest,
             "calibration-static": self._calibration_static, "calibration-motion": self._calibration_motion,
             "sg": self._sg, "dg": self._dg, "composed": self._composed,
         }
@@ -161,6 +161,12 @@ class Worker:
         xy, heading = self._station()
         if np.hypot(*(self._state[[_X, _Y]] - STATION)) > 0.15:
             self._walk_to(xy, heading)
+        self._hold("neutral", 0)
+
+    def _aside(self, step: Step) -> None:
+        """Step aside and face as at the station (so gestures shown there look the same to the IMUs)."""
+        self._settle()
+        self._walk_to(ASIDE + self.rng.normal(0.0, 0.04, 2), facing_robot(STATION) + self.rng.normal(0.0, math.radians(2.0)))
         self._hold("neutral", 0)
 
     def _walk(self, step: Step) -> None:

@@ -450,4 +450,4 @@ def test_the_robot_stops_when_frames_stop_and_nothing_moves_after(bundle, realti
         ("safe", "idle", "sensor frames stopped: cleared")]
     assert [e["command"] for e in after if e["type"] == "robot"] == ["stop"]  # and no move after it
     assert any(e["type"] == "say" and e["text"] == "Safety stop: sensor frames stopped." for e in after)
-    assert robot.sent[robot.sent.index("stopMotion"):].count("doPTPinJS") == 0
+    assert not any(s.startswith("move") for s in robot.sent[robot.sent.index("stop"):])

@@ -1,8 +1,9 @@
 """Fault injection: robot link faults end to end, the PRTM socket under arbitrary input, and security.
 
-- A KUKA Sunrise link that refuses (nak), garbles, answers too late or drops doPTPinJS while the
-  simulated worker asks for the screwdriver: a safe stop said and shown, a reconnect when the
-  link was lost, and no motion command ever again without a new validation.
+- A KUKA Sunrise link (the fake KST 1.7 server) whose arm faults, whose line garbles, which answers
+  too late or which drops while the simulated worker's screwdriver is on its way: a safe stop said
+  and shown, the arm held, a reconnect once the app is restarted after a lost link, and no motion
+  command ever again without a new validation.
 - A real ``PrtmServer`` fed arbitrary lines (hypothesis), what it accepts fed into a ``Prtm`` as
   ``deploy.py`` does: malformed lines are counted, answered with an error and never acted on.
 - Loopback binds, tokens off loopback, subject ids inside the workspace, bundles verified before
@@ -58,25 +59,44 @@ def _tree(root: Path) -> set[Path]:
 # -- robot link faults, end to end -----------------------------------------------------------
 
 KST_TIMEOUT_S = 0.5  # the client's reply timeout (wall clock); the default 2 s is ~50 s of fast runtime
+LOST = "link lost: restart the KST application on the smartPAD; hri connects again when it answers"
 
-#: mode: (FakeKstServer settings, the safety stop's reason, what the worker waits for after it)
+#: mode: (the safety stop's reason, or its start, and what the worker waits for after it)
 FAULTS = {
-    "nak": ({"mode": "nak"}, "doPTPinJS refused by the robot (nak)", "state safe"),
-    "garbage": ({"mode": "garbage"}, "doPTPinJS: unexpected reply '%%#!'", "state safe"),
-    "slow": ({"mode": "slow", "delay_s": 6 * KST_TIMEOUT_S}, f"doPTPinJS: no reply within {KST_TIMEOUT_S:g} s",
-             "state safe"),
-    "drop": ({"mode": "drop"}, "link lost", "state idle"),  # safe, then idle once the runtime has reconnected
+    "fault": ("the arm does not follow the streamed target", "state safe"),  # the servo loop ended on the robot
+    "garbage": ("unexpected reply '%%#!'", "state safe"),
+    "slow": (f"startDirectServoJoints: no reply within {KST_TIMEOUT_S:g} s", "state safe"),
+    "drop": (LOST, "state idle"),  # safe, then idle once the app is restarted and the client is back
 }
 
 
-class _SlowPtpKst(FakeKstServer):
-    """In ``slow`` mode only doPTPinJS is answered late (the fake delays every reply, the connect
-    handshake's too, so the link would not even come up); other modes as the fake."""
+class _Faulty(KstRobot):
+    """The KST client, with the fake server's fault played once: ``slow`` as the motion is asked
+    for, the others once the client streams; after a drop the app is restarted 0.5 s later, as
+    the worker would on the smartPAD."""
 
-    def _answer(self, line, due, outbox):
-        if self.mode == "slow" and line != "doPTPinJS":
-            due -= self.delay_s
-        return super()._answer(line, due, outbox)
+    def __init__(self, server: FakeKstServer, mode: str) -> None:
+        super().__init__("127.0.0.1", server.port, rel_vel=0.1, timeout_s=KST_TIMEOUT_S, reconnect_s=0.2)
+        self.server, self.fault_mode = server, mode
+        self.played: float | None = None
+        self.restarted = False
+
+    def move_to(self, pose):
+        if self.fault_mode == "slow" and self.played is None:
+            self.server.delay_s, self.played = 6 * KST_TIMEOUT_S, time.monotonic()
+        super().move_to(pose)
+
+    def update(self, now_s: float) -> None:
+        super().update(now_s)
+        if self.played is None and any(line.startswith("jf_") for line in self.sent):
+            self.played = time.monotonic()
+            {"fault": self.server.fault, "garbage": lambda: self.server.inject("%%#!\n"),
+             "drop": self.server.drop}[self.fault_mode]()
+        if self.fault_mode == "drop" and self.played and not self.restarted and time.monotonic() - self.played > 0.5:
+            self.server.restart()
+            self.restarted = True
+        if self.fault_mode == "slow" and self.state().motion == "failed":
+            self.server.delay_s = 0.0  # the link is fast again; what was sent late still comes late
 
 
 class _RecordingScreen:
@@ -94,11 +114,12 @@ class _RecordingScreen:
 
 
 def _fault_script(mode: str, after: str) -> Script:
-    """bring-tool up to the screwdriver's validation; then, once the fault has played out, the
-    worker shows the validation sign twice, as if to get the robot going again, then Stop (which
-    acknowledges a robot fault on a live link) and the validation sign once more."""
+    """bring-tool up to the screwdriver's validation (the worker waits aside); then, once the fault
+    has played out, the worker comes back to the station and shows the validation sign twice, as
+    if to get the robot going again, then Stop (which acknowledges a robot fault on a live link)
+    and the validation sign once more."""
     base = load_script(SCENARIOS / "bring-tool.yaml")
-    tail = parse_script({"steps": [{"when": after, "wait": 0.5, "timeout_s": 200.0},
+    tail = parse_script({"steps": [{"do": "ready", "when": after, "timeout_s": 200.0},
                                    VALIDATE, "rest", VALIDATE, "rest", STOP, "rest", VALIDATE, "rest",
                                    {"wait": 2.0}]}, "after the fault").steps
     assert base.steps[-1].when == "robot arrived"
@@ -107,16 +128,17 @@ def _fault_script(mode: str, after: str) -> Script:
 
 @functools.cache
 def _fault_run(workspace: Path, mode: str):
-    """bring-tool against a fake Sunrise server that fails doPTPinJS in ``mode`` (once per mode):
-    the runtime, the transcript, the views shown, the lines the server got and its connections."""
-    settings_, _, after = FAULTS[mode]
+    """bring-tool against the fake KST server, its fault played in ``mode`` (once per mode): the
+    runtime, the transcript, the views shown, the lines the server got, its connections and
+    the lines it did not know."""
+    _, after = FAULTS[mode]
     bundle = load_bundle(workspace / "artifacts/bundles/hri-1.0.0.onnx")
     seg = bundle.manifest["segmentation"]
     script = _fault_script(mode, after)
     source = SimSource(script.subject, seed=0)
     transcript, screen = io.StringIO(), _RecordingScreen()
-    with _SlowPtpKst(motion_s=0.2, **settings_) as server:
-        robot = KstRobot("127.0.0.1", server.port, rel_vel=0.1, timeout_s=KST_TIMEOUT_S)
+    with FakeKstServer(joints=load_tasks().poses["home"].joints) as server:
+        robot = _Faulty(server, mode)
         runtime = Runtime(bundle, source, robot, load_tasks(), MAPPING, seg["thresholds"], seg["w"], seg["k_s"],
                           screen=screen, transcript=transcript, script=ScriptRunner(script, source.cue),
                           config=DeployConfig(max_s=400))
@@ -124,35 +146,39 @@ def _fault_run(workspace: Path, mode: str):
         deadline = time.monotonic() + 5
         while "end" not in server.received and time.monotonic() < deadline:  # the server thread reads the last line
             time.sleep(0.01)
-        received, connections = list(server.received), server.connections
-    return runtime, _entries(transcript), screen, received, connections
+        received, connections, unknown = list(server.received), server.connections, server.unknown + server.lost
+    return runtime, _entries(transcript), screen, received, connections, unknown
 
 
 @pytest.mark.parametrize("mode", list(FAULTS))
 def test_a_robot_link_fault_mid_motion_is_a_safe_stop_and_nothing_moves_again_without_a_validation(
         deploy_workspace, mode):
-    _, reason, _ = FAULTS[mode]
-    runtime, entries, screen, received, connections = _fault_run(deploy_workspace, mode)
+    reason, _ = FAULTS[mode]
+    runtime, entries, screen, received, connections, unknown = _fault_run(deploy_workspace, mode)
     assert runtime.script.done and screen.closed
     assert runtime.server.address[0] == "127.0.0.1"  # the runtime's own PRTM socket
+    assert not unknown  # every line sent was one the server has, and none was lost in its slot
 
     # the fault: moving -> safe, the robot stopped, the reason said and shown
     transitions = [(i, e) for i, e in enumerate(entries) if e["type"] == "transition"]
     fault_i, fault = next((i, e) for i, e in transitions if e["target"] == "safe")
-    assert (fault["source"], fault["cause"]) == ("moving", reason)
+    assert fault["source"] == "moving" and fault["cause"].startswith(reason)
     said = [e["text"] for e in entries[fault_i:] if e["type"] == "say"]
-    assert said[0] == f"Safety stop: {reason}."
+    assert said[0] == f"Safety stop: {fault['cause']}."
     assert any(e["type"] == "robot" and e["command"] == "stop" and e["t"] == fault["t"] for e in entries)
-    # the fault's stop and close()'s; a dropped link cannot carry the fault's, only close()'s after the reconnect
-    assert received[received.index("doPTPinJS"):].count("stopMotion") >= (1 if mode == "drop" else 2)
+    motion = received[received.index("startDirectServoJoints", 2):]  # after the mode probe
+    if mode in ("fault", "garbage"):  # the arm held: the servo loop ended by the client
+        assert "stopDirectServoJoints" in motion
+    elif mode == "slow":  # nothing overtakes the unanswered start: its late ack brings the stop, or `end` ends it
+        assert "stopDirectServoJoints" in motion or motion == ["startDirectServoJoints", "end"]
     safe_views = [v for v in screen.views if v["mode"] == "safe"]
-    assert safe_views and safe_views[0]["message"] == f"Safety stop: {reason}."
+    assert safe_views and safe_views[0]["message"] == f"Safety stop: {fault['cause']}."
 
-    # the link: reconnected if it was lost, else the same connection
+    # the link: back once the app was restarted if it was lost, else the same connection
     reconnects = [e for e in entries if e["type"] == "robot" and e["command"] == "reconnect"]
     left = {(e["source"], e["target"], e["cause"]) for _, e in transitions}
     if mode == "drop":
-        assert connections >= 2 and reconnects and "error" not in reconnects[0]
+        assert connections == 2 and len(reconnects) == 1
         assert ("safe", "idle", "robot link back") in left
     else:  # a robot fault on a live link holds until the worker's Stop acknowledges it
         assert connections == 1 and not reconnects
@@ -162,14 +188,14 @@ def test_a_robot_link_fault_mid_motion_is_a_safe_stop_and_nothing_moves_again_wi
     # no motion command again without a new validation
     validations = [e for _, e in transitions if (e["source"], e["target"]) == ("validating", "moving")]
     moves = [e for e in entries if e["type"] == "robot" and e["command"] == "move"]
-    assert received.count("doPTPinJS") == len(validations) == len(moves) == 1
+    assert motion.count("startDirectServoJoints") == len(validations) == len(moves) == 1
     assert entries.index(validations[0]) < fault_i and entries.index(moves[0]) < fault_i
     tried = [e for e in entries[fault_i:] if e["type"] == "gesture" and e["gesture"] == VALIDATE]
     assert len(tried) == 3 and not any(e["sent"] for e in tried)  # the worker did validate; the PRTM wanted none
 
 
 def test_the_screen_shows_the_safe_stop_of_a_dropped_link(deploy_workspace):
-    _, entries, screen, _, _ = _fault_run(deploy_workspace, "drop")
+    _, entries, screen, *_ = _fault_run(deploy_workspace, "drop")
     assert any(e["type"] == "transition" and e["target"] == "safe" for e in entries)  # it did happen
     assert any(v["mode"] == "safe" for v in screen.views)
 
