@@ -125,7 +125,7 @@ class _Motion:
 
     pose: str
     follower: Follower
-    phase: str  # servo: starting, streaming, settling, finishing; ptp: segment, stopping
+    phase: str  # servo: starting, streaming, settling, finishing; ptp: segment
     segments: list[np.ndarray] = field(default_factory=list)  # ptp: the targets still to go
     stop: bool = False  # a stop was asked while a reply it must not overtake was awaited
     last_setpoint: float = -math.inf  # monotonic time of the last jf_
