@@ -471,7 +471,8 @@ def _dial(host: str, port: int, timeout_s: float, sent: list[str]) -> tuple[_Lin
     try:
         sock = socket.create_connection((host, port), timeout=timeout_s)
     except OSError as exc:
-        raise RobotError(f"KUKA Sunrise server at {where} unreachable ({_reason(exc)})") from None
+        raise RobotError(f"KUKA Sunrise server at {where} unreachable ({_reason(exc)}): start the KST application "
+                         "on the smartPAD (it serves one client and ends with it)") from None
     try:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         sent.append(_JOINTS)
