@@ -10,6 +10,8 @@ Every joint turns about the z axis of its own frame, as in the URDF.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 _HALF_PI = np.pi / 2
@@ -56,10 +58,26 @@ def points(joints: np.ndarray | tuple[float, ...]) -> np.ndarray:
 
     ``joints`` has shape (7,) or (..., 7); the result has shape (5, 3) or (..., 5, 3). These
     five points end the arm's four link segments (base-shoulder, upper arm, forearm, wrist).
+    One pose's points are remembered (read-only): the live loop asks for the same joints several
+    times a pass (the arm's speed, its distance to the worker, the next setpoint's speed).
     """
     q = np.asarray(joints, dtype=float)
     if q.shape[-1:] != (7,):
         raise ValueError(f"joints must end in an axis of 7, got shape {q.shape}")
+    if q.ndim == 1:
+        return _pose_points(tuple(q.tolist()))
+    return _points(q)
+
+
+@functools.lru_cache(maxsize=16)
+def _pose_points(q: tuple[float, ...]) -> np.ndarray:
+    out = _points(np.array(q))
+    out.flags.writeable = False
+    return out
+
+
+def _points(q: np.ndarray) -> np.ndarray:
+    """:func:`points` for joints of shape (..., 7), computed."""
     batch = q.shape[:-1]
     position = np.zeros(batch + (3,))
     rotation = np.broadcast_to(np.eye(3), batch + (3, 3))

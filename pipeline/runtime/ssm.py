@@ -136,7 +136,7 @@ def link_speed(joints_before: tuple[float, ...] | np.ndarray, joints_after: tupl
     """
     if not dt > 0:
         raise ValueError(f"dt must be > 0, got {dt}")
-    before, after = kinematics.points(np.stack([np.asarray(joints_before, float), np.asarray(joints_after, float)]))
+    before, after = kinematics.points(joints_before), kinematics.points(joints_after)  # each pose's once
     speed = float(np.max(np.linalg.norm(after - before, axis=-1))) / dt
     return speed if math.isfinite(speed) else math.inf
 
