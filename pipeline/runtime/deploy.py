@@ -102,7 +102,6 @@ class Runtime:
         self._shown: dict[str, Any] | None = None
         self._wall_batch = 0.0
         self._reasons: set[str] = set()
-        self._robot_seen = RobotState(True)  # the robot's state at the last pass
 
     # -- life cycle -------------------------------------------------------------------------
 
@@ -191,13 +190,12 @@ class Runtime:
             self.stats.frame_ms.append((time.perf_counter() - wall) * 1e3 / len(stamps))
 
     def _robot_changes(self, state: RobotState) -> None:
-        """Log what the robot itself reports: a stop its joint readings confirmed, and its link coming
-        back (a robot reconnects by itself, KST once its app answers again); the PRTM leaves ``safe``
-        only on the latter."""
-        seen, self._robot_seen = self._robot_seen, state
-        if seen.motion == "stopping" and state.motion == "idle":
+        """Log what the robot itself reports, against what the PRTM saw last pass: a stop its joint
+        readings confirmed, and its link coming back (a robot reconnects by itself, KST once its
+        app answers again); the PRTM leaves ``safe`` only on the latter."""
+        if self.prtm.robot_motion == "stopping" and state.motion == "idle":
             self._log("robot", command="stop confirmed", joints=[round(q, 5) for q in state.joints])
-        if not seen.connected and state.connected:
+        if not self.prtm.robot_connected and state.connected:
             self._log("robot", command="reconnect")
             self._clear("robot link back")
 
