@@ -5,6 +5,7 @@ from __future__ import annotations
 import errno
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 import typer
 
@@ -48,18 +49,20 @@ def main() -> None:
     try:
         app()
     except UserError as exc:
-        print(f"hri: error: {exc}", file=sys.stderr)
-        sys.exit(1)
+        _error(exc)
     except OSError as exc:
-        if exc.errno == errno.ENOSPC:
-            print(f"hri: error: disk full while writing {exc.filename or 'a file'}; what was flushed is on disk "
-                  f"(recover it with hri recordings recover)", file=sys.stderr)
-        else:
-            print(f"hri: error: {exc.filename or ''}{': ' if exc.filename else ''}{exc.strerror or exc}", file=sys.stderr)
-        sys.exit(1)
+        _error(f"disk full while writing {exc.filename or 'a file'}; what was flushed is on disk "
+               f"(recover it with hri recordings recover)" if exc.errno == errno.ENOSPC else
+               f"{exc.filename or ''}{': ' if exc.filename else ''}{exc.strerror or exc}")
     except KeyboardInterrupt:
-        print("hri: interrupted", file=sys.stderr)
+        common.echo("hri: interrupted", err=True)
         sys.exit(130)
+
+
+def _error(what: object) -> NoReturn:
+    """``hri: error: WHAT`` as one line on stderr (WHAT may quote a file: its line breaks become spaces), exit 1."""
+    common.echo(f"hri: error: {str(what).replace(chr(10), ' ')}", err=True)
+    sys.exit(1)
 
 
 if __name__ == "__main__":

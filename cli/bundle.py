@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.common import console, params, workspace
+from cli.common import console, echo, params, workspace
 from pipeline.errors import UserError
 
 app = typer.Typer(help="Inspect and verify bundles.", no_args_is_help=True)
@@ -66,7 +66,7 @@ def export_cmd(
     if cal is None:
         console.print("no calibration shipped: hri deploy will need --calibration")
     console.print(f"bundle {manifest['version']}, {path.stat().st_size / 1024:.0f} KiB, sha256 {manifest['content_sha256'][:16]}…")
-    print(path)
+    echo(path)
 
 
 @app.command("inspect")
@@ -82,7 +82,7 @@ def inspect_cmd(
 
     m = read_manifest(path)
     if as_json:
-        print(json.dumps(m, indent=2))
+        echo(json.dumps(m, indent=2))
         return
     table = Table(show_header=False, title=f"{path}: hri bundle {m['version']} (format {m['format_version']})")
     table.add_column(style="bold")

@@ -1,19 +1,50 @@
-"""What every command shares: the workspace option, the console, option parsing, progress bars."""
+"""What every command shares: the workspace option, the consoles, option parsing, progress bars.
+
+Text that hri prints may come from a file, a bundle or the network (labels, protocol names,
+topics, robot replies). So nothing printed is read as markup or emoji codes, and control
+characters (ESC, BEL, CR...) are removed on the way out: :class:`_Console` does both for every
+string it prints, :func:`echo` for plain lines. Styles come from ``style=`` and
+:class:`~rich.text.Text` of hri's own words, never from the text.
+"""
 
 from __future__ import annotations
 
+import re
+import sys
 from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, Task, TimeElapsedColumn, TimeRemainingColumn
+from rich.text import Text
 
 from pipeline.errors import UserError
 from pipeline.params import Params
 from pipeline.workspace import Workspace, check_subject
 
-console = Console()
-err_console = Console(stderr=True)
+#: C0 controls but tab and newline, DEL, C1 controls: what a terminal would act on.
+_CONTROL = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f]")
+
+
+def shown(text: object) -> str:
+    """``text`` with its control characters removed (tab and newline kept): safe on a terminal."""
+    return _CONTROL.sub("", str(text))
+
+
+class _Console(Console):
+    """A rich console that prints strings literally: no markup, no emoji codes, no control characters."""
+
+    def render_str(self, text: str, **kwargs) -> Text:
+        return super().render_str(shown(text), **{**kwargs, "markup": False, "emoji": False})
+
+
+def echo(text: object, err: bool = False) -> None:
+    """One plain line to stdout (or stderr): a path, JSON, a report for pipes and files; ``shown``."""
+    print(shown(text), file=sys.stderr if err else sys.stdout)
+
+
+console = _Console()
+err_console = _Console(stderr=True)
 
 WorkspaceOption = typer.Option(None, "--workspace", "-w", envvar="HRI_WORKSPACE",
                                help="Root holding recordings/ and artifacts/ (default: current directory).")
@@ -58,6 +89,13 @@ def whole_or_auto(text: str, option: str) -> int | str:
         raise UserError(f"{option} must be a whole number or auto, got {text!r}") from None
 
 
+class _Description(ProgressColumn):
+    """A task's description, printed literally: it may hold a protocol's name or step labels."""
+
+    def render(self, task: Task) -> Text:
+        return Text(shown(task.description))
+
+
 def progress(transient: bool = False) -> Progress:
-    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+    return Progress(_Description(), BarColumn(), MofNCompleteColumn(),
                     TimeElapsedColumn(), TimeRemainingColumn(), console=err_console, transient=transient)

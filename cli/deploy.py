@@ -7,13 +7,16 @@ from pathlib import Path
 from typing import Any
 
 import typer
+from rich.text import Text
 
-from cli.common import console, workspace
+from cli.common import console, echo, workspace
 
 _SHOWN = {"say": ("say", "cyan"), "transition": ("prtm", "magenta"), "robot": ("robot", "green"), "gesture": ("gesture", "yellow")}
 
 
-def _line(entry: dict[str, Any]) -> str | None:
+def _line(entry: dict[str, Any]) -> tuple[str, Text, str] | None:
+    """A transcript entry as printed: its time, its kind in colour, what happened (text from the
+    robot, the bundle or a script is printed as it is, never read as markup)."""
     kind = entry["type"]
     if kind not in _SHOWN:
         return None
@@ -26,7 +29,7 @@ def _line(entry: dict[str, Any]) -> str | None:
     else:
         what = f"{entry['gesture']} {100 * entry['confidence']:.0f} %" + ("" if entry["sent"] else " (not expected now)")
     name, colour = _SHOWN[kind]
-    return f"{entry['t']:7.2f} s  [{colour}]{name:<8}[/] {what}"
+    return f"{entry['t']:7.2f} s ", Text(f"{name:<8}", style=colour), what
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -35,9 +38,9 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def _show(entry: dict[str, Any]) -> None:
-    text = _line(entry)
-    if text:
-        console.print(text, highlight=False)
+    parts = _line(entry)
+    if parts:
+        console.print(*parts, highlight=False)
 
 
 def _ready(url: str | None) -> None:
@@ -95,4 +98,4 @@ def deploy_cmd(
         console.print(f"snapshot: {snapshot}")
     if result.recording is not None:
         console.print(f"recording: {result.recording}")
-    print(result.log)
+    echo(result.log)

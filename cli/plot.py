@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import workspace
+from cli.common import echo, workspace
 from pipeline.recording.reader import read_recording
 
 app = typer.Typer(help="Plots a person can look at.", no_args_is_help=True)
@@ -26,7 +26,7 @@ def recording(
     from pipeline.plots.recording import plot_recording
 
     target = out or workspace().artifacts / "plots" / f"{path.stem}.png"
-    print(plot_recording(read_recording(path), target, start, seconds))
+    echo(plot_recording(read_recording(path), target, start, seconds))
 
 
 @app.command("segments")
@@ -51,7 +51,7 @@ def segments(
     cal = load_calibration(calibration or calibration_path(ws, rec.subject))
     table, blocks = segment(rec, cal)
     target = out or ws.artifacts / "plots" / f"{path.stem}-segments.png"
-    print(save_figure(segments_figure(rec, table, blocks, cal, start, seconds), target))
+    echo(save_figure(segments_figure(rec, table, blocks, cal, start, seconds), target))
 
 
 @app.command("dg")
@@ -87,4 +87,4 @@ def dg(
     names = tuple(spec.dg_names(rec.layout))
     title = f"{label}, subject {ds.columns['subject'][i]}, repetition {ds.columns['repetition'][i]}"
     target = out or ws.artifacts / "plots" / f"{label}.png"
-    print(save_figure(dg_figure(frames, resample(frames, ds.meta["eta"]), names, title), target))
+    echo(save_figure(dg_figure(frames, resample(frames, ds.meta["eta"]), names, title), target))

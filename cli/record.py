@@ -6,8 +6,9 @@ import signal
 from pathlib import Path
 
 import typer
+from rich.text import Text
 
-from cli.common import console, err_console, params, progress, workspace
+from cli.common import console, echo, err_console, params, progress, workspace
 from pipeline.errors import UserError
 from pipeline.protocol import load_protocol
 from pipeline.recorder import completed_steps, record_session
@@ -72,7 +73,7 @@ def record(
             def on_step(step):
                 bar.update(task, completed=step.index, description=f"{subject} {step.label:>8}")
                 if live:
-                    bar.console.print(f"[bold]{step.index + 1}/{len(proto.steps)}[/bold] {step.prompt}")
+                    bar.console.print(Text(f"{step.index + 1}/{len(proto.steps)}", style="bold"), step.prompt)
                     speaker.say(step.prompt)
 
             result = record_session(src, proto, writer, first, on_step, lambda: stop["signal"] is not None)
@@ -87,7 +88,7 @@ def record(
                           f"the file is closed and complete. Continue with: hri record --subject {subject} "
                           f"--protocol {protocol} --resume")
     console.print(f"{result.frames} frames, steps {first + 1}-{result.steps_done} of {len(proto.steps)}")
-    print(target)
+    echo(target)
     if result.interrupted:
         raise typer.Exit(130 if stop["signal"] == "SIGINT" else 143)
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.common import console, progress, workspace
+from cli.common import console, echo, progress, workspace
 from pipeline.errors import UserError
 from pipeline.layout import load_layout
 from pipeline.recording import tables
@@ -41,7 +41,8 @@ def ls() -> None:
             table.add_row(str(path.relative_to(ws.root)), info["subject"], info["protocol"],
                           f"{info['duration_s']:.0f} s", str(frames), "ok")
         except UserError as exc:
-            table.add_row(str(path.relative_to(ws.root)), "", "", "", "", f"[red]damaged[/red]: {str(exc).split(';')[0].split(': ', 1)[-1]}")
+            table.add_row(str(path.relative_to(ws.root)), "", "", "", "", f"damaged: {str(exc).split(';')[0].split(': ', 1)[-1]}",
+                          style="red")
     console.print(table)
 
 
@@ -59,9 +60,10 @@ def info(
     """
     s = summarize(read_recording(path))
     if as_json:
-        print(json.dumps(s, indent=2))
+        echo(json.dumps(s, indent=2))
         return
-    console.print(f"[bold]{s['path']}[/bold]\nsubject {s['subject']}  protocol {s['protocol']}  source {s['source']}  "
+    console.print(s["path"], style="bold")
+    console.print(f"subject {s['subject']}  protocol {s['protocol']}  source {s['source']}  "
                   f"layout {s['layout']}  duration {s['duration_s']:.1f} s  uwb fixes {s['uwb_fixes']}")
     table = Table("site", "frames", "rate Hz", "dropped", "out of order", "duplicates")
     for site, q in s["sites"].items():
@@ -144,7 +146,7 @@ def _import_one(data: Path, lay, subject: str, annotations: Path | None, target:
     frames, notes = import_recording(data, lay, subject, target, annotations, lambda line: out.print(
         f"warning: {data.name}: {line}", markup=False, highlight=False, soft_wrap=True))
     out.print(f"imported {frames} frames x {len(lay.sites)} sites, {notes} annotations")
-    print(target)
+    echo(target)
 
 
 @app.command("export")
@@ -181,4 +183,4 @@ def recover_(
     console.print(f"{broken}: {state}; kept {r.chunks} chunks, {r.messages} messages")
     for offset, why in r.problems:
         console.print(f"  skipped damage at byte {offset}: {why}")
-    print(out)
+    echo(out)

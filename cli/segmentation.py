@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, frame_range, params, progress, subject_list, workspace
+from cli.common import console, echo, frame_range, params, progress, subject_list, workspace
 from pipeline.errors import UserError
 from pipeline.recording.reader import read_recording
 from pipeline.recording.select import newest_with
@@ -82,7 +82,7 @@ def calibrate_cmd(
         from pipeline.plots import save_figure
 
         console.print(save_figure(convergence_figure(cal), out.with_suffix(".png")))
-    print(out)
+    echo(out)
 
 
 def segment_cmd(
@@ -143,5 +143,5 @@ def eval_segmentation(
                         on_progress=lambda: bar.advance(task))
     result["recordings"] = {s: str(r.path) for s, r in sessions.items()}
     text, md = write_reports(result, ws.artifacts / "reports")
-    print(text)
-    print(md)
+    echo(text)
+    echo(md)

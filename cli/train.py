@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from cli.common import console, params, progress, subject_list, workspace
+from cli.common import console, echo, params, progress, subject_list, workspace
 from pipeline.errors import UserError
 
 
@@ -64,7 +64,7 @@ def train_cmd(
     for h in heads:
         extra = f", {h.model.n_iter_} iterations" if h.method == "mlp" else ""
         console.print(f"{h.kind.upper()} {h.method}: {len(h.classes)} classes in {h.fit_seconds:.2f} s{extra}")
-    print(out)
+    echo(out)
 
 
 def eval_cmd(
@@ -114,5 +114,5 @@ def eval_cmd(
             result = classification.table2(found, train_subjects, tested, params=params_, baselines=baselines,
                                            composed=composed, on_progress=tick, methods=chosen)
     text, md = write_reports(result, ws.artifacts / "reports", leave_subject_out)
-    print(text)
-    print(md)
+    echo(text)
+    echo(md)
