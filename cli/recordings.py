@@ -112,7 +112,7 @@ def import_(
         task = bar.add_task("import", total=len(data))
         for table_path in data:
             who = check_subject(_subject(subject, pattern, table_path))
-            target = ws.recordings / who / f"{table_path.stem}.mcap"
+            target = ws.subject_folder(who) / f"{table_path.stem}.mcap"
             if target.exists():
                 skipped += 1
             else:

@@ -23,6 +23,15 @@ def check_subject(subject: str) -> str:
     return subject
 
 
+def unique_path(folder: Path, stem: str, suffix: str) -> Path:
+    """``folder/<stem><suffix>``, or ``<stem>-2<suffix>``, ``-3``... the first that does not exist."""
+    path, n = folder / f"{stem}{suffix}", 1
+    while path.exists() or path.is_symlink():
+        n += 1
+        path = folder / f"{stem}-{n}{suffix}"
+    return path
+
+
 @dataclass(frozen=True)
 class Workspace:
     root: Path
@@ -44,18 +53,33 @@ class Workspace:
 
     def new_recording(self, subject: str) -> Path:
         """``recordings/<subject>/<UTC timestamp>.mcap``, unique to the second."""
-        stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-        path = self.recordings / check_subject(subject) / f"{stamp}.mcap"
-        n = 1
-        while path.exists():
-            n += 1
-            path = path.with_name(f"{stamp}-{n}.mcap")
-        return path
+        return unique_path(self.subject_folder(subject), datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ"), ".mcap")
+
+    def subject_folder(self, subject: str) -> Path:
+        """``recordings/<subject>``: every command finds a subject's recordings through this."""
+        return self._inside(self.recordings / check_subject(subject))
 
     def subject_recordings(self, subject: str) -> list[Path]:
         """A subject's recordings, oldest first (names sort by time)."""
-        folder = self.recordings / check_subject(subject)
-        return sorted(folder.glob("*.mcap")) if folder.is_dir() else []
+        folder = self.subject_folder(subject)
+        return sorted(self._inside(p) for p in folder.glob("*.mcap")) if folder.is_dir() else []
 
     def all_recordings(self) -> list[Path]:
-        return sorted(self.recordings.glob("**/*.mcap")) if self.recordings.is_dir() else []
+        """Every recording under ``recordings/`` (links that lead out of it refused: the glob does not follow them)."""
+        if not self.recordings.is_dir():
+            return []
+        for entry in self.recordings.iterdir():
+            self._inside(entry)
+        return sorted(self._inside(p) for p in self.recordings.glob("**/*.mcap"))
+
+    def _inside(self, path: Path) -> Path:
+        """``path``, which must lead to a place inside ``recordings/``: a symbolic link that leaves
+        it (a subject folder or a file) would read or write outside the workspace."""
+        try:
+            real, base = path.resolve(), self.recordings.resolve()
+        except (OSError, RuntimeError) as exc:  # RuntimeError: a loop of links
+            raise UserError(f"{path}: cannot follow its links ({exc})") from None
+        if not real.is_relative_to(base):
+            raise UserError(f"{path} is a link to {real}, outside the workspace: hri reads and writes recordings "
+                            f"only inside {self.recordings}")
+        return path
