@@ -2,9 +2,10 @@
 tasks, source, robot, speech, screen, transcript and recording, then one live run.
 
 Checks come in a fixed order, each a one-line :class:`~pipeline.errors.UserError`, before
-the robot link opens. The run ends with the script, ``duration``, or Ctrl-C (SIGTERM too,
-where the command maps it so): either way the robot is stopped, speech ends, the recording
-is closed and ``<transcript>.summary.json`` gets the run's latencies.
+the robot link opens; no file the run writes (transcript, summary, snapshot) may exist yet.
+The run ends with the script, ``duration``, Ctrl-C (SIGTERM too, where the command maps it
+so) or an error: whichever it is, the robot is stopped, speech ends, the recording is closed
+and ``<transcript>.summary.json`` gets the run's latencies.
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ from typing import Any
 
 from pipeline.bundle.load import Bundle
 from pipeline.errors import UserError
-from pipeline.fileio import write_atomic
-from pipeline.workspace import Workspace, check_subject
+from pipeline.fileio import write_new
+from pipeline.workspace import Workspace, check_subject, unique_path
 
 
 @dataclass(frozen=True)
@@ -101,6 +102,16 @@ def _recording(ws: Workspace, o: DeployOptions, who: str, bundle: Bundle, src: A
     return target, RecordingWriter(target, src.layout, session, wall_clock=live)
 
 
+def _outputs(ws: Workspace, o: DeployOptions) -> Path:
+    """The transcript's path (``--log``, else a new one in artifacts/deploy); it, the summary
+    beside it and the ``--snapshot`` must not exist: a run never overwrites a file."""
+    log = o.log or unique_path(ws.artifacts / "deploy", datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ"), ".jsonl")
+    for path, option in ((log, "--log"), (log.with_suffix(".summary.json"), "--log"), (o.snapshot, "--snapshot")):
+        if path is not None and (path.exists() or path.is_symlink()):
+            raise UserError(f"{path} exists; choose another {option} (hri deploy never overwrites a file)")
+    return log
+
+
 def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], None],
            on_ready: Callable[[str | None], None]) -> DeployResult:
     """Assemble the runtime, call ``on_ready`` with the screen's URL (None without one), run it.
@@ -128,32 +139,35 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
     if o.source == "cell":
         raise UserError("--source cell: name the IMU hub's port, --source techmcs:PORT --driver package.module:Class, "
                         "and the UWB tag with --uwb")
+    log_path = _outputs(ws, o)
     src = open_source(o.source, who, seed=o.seed, realtime=live, driver=o.driver, uwb=o.uwb)
     bot = open_robot(o.robot, task_tree.rel_vel)
     speaker = _speaker(o.speech, live)
     view = _screen(o.screen, o.screen_port)
     if o.snapshot is not None and not hasattr(bot, "snapshot"):
         raise UserError("--snapshot needs --robot sim")
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    log_path = o.log or ws.artifacts / "deploy" / f"{stamp}.jsonl"
     log_path.parent.mkdir(parents=True, exist_ok=True)
     target, writer = _recording(ws, o, who, b, src, live) if o.record else (None, None)
     config = DeployConfig(RecognizerConfig(zone_m=o.zone), max_s=o.duration)
     interrupted = False
-    with open(log_path, "w") as transcript:
+    try:
+        transcript = open(log_path, "x")  # exclusive: a file that appeared since the check stays as it is
+    except FileExistsError:
+        raise UserError(f"{log_path} exists; choose another --log (hri deploy never overwrites a file)") from None
+    with transcript:
         runtime = Runtime(b, src, bot, task_tree, mapping, thresholds, w, k_s, speak=speaker.say, screen=view,
                           transcript=transcript, writer=writer, script=ScriptRunner(worker, src.cue) if worker else None,
                           sequence_mode=o.sequence, config=config, source_name=o.source, on_log=on_log, snapshot=o.snapshot)
-        on_ready(view.url if view is not None else None)
         try:
-            stats = runtime.run()
+            on_ready(view.url if view is not None else None)
+            runtime.run()
         except KeyboardInterrupt:
             interrupted = True
-            stats = runtime.stats
-        finally:
+        finally:  # on every way out, an error too (even one in on_log): the robot was stopped by run()
             speaker.stop()
             if writer is not None:
                 writer.close()
-    summary = stats.summary()
-    write_atomic(log_path.with_suffix(".summary.json"), lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n"))
+            summary = runtime.stats.summary()
+            write_new(log_path.with_suffix(".summary.json"), lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n"),
+                      "--log")
     return DeployResult(summary, log_path, interrupted, target)
