@@ -162,11 +162,13 @@ def export(
     for target, option in ((out, "--out"), (annotations, "--annotations")):  # before writing anything
         if target is not None and target.exists():
             raise UserError(f"{target} exists; choose another {option}")
+    if annotations is not None and annotations.resolve() == out.resolve():
+        raise UserError(f"--annotations {annotations} is the file of --out; choose another --annotations")
     rec = read_recording(recording)
     tables.write_table(tables.recording_table(rec), out)
     if annotations:
-        tables.write_table(tables.annotation_table(rec), annotations)
-    print(out)
+        tables.write_table(tables.annotation_table(rec), annotations, "--annotations")
+    echo(out)
 
 
 @app.command("recover")

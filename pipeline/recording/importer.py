@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from pipeline.fileio import write_new
 from pipeline.layout import Layout
 from pipeline.recording import quality, tables
 from pipeline.recording.writer import RecordingWriter
@@ -15,7 +16,9 @@ def import_recording(data: Path, layout: Layout, subject: str, target: Path, ann
     """Write ``target`` from the table ``data``; (frames, annotations) written.
 
     Each data finding goes to ``on_warning`` first (``quality.report`` lines), so they are
-    told even when the import then refuses the table.
+    told even when the import then refuses the table. The recording is written under a
+    temporary name and linked into place whole: a failed import leaves no file, so a rerun of
+    a batch (which skips the tables whose recording exists) tries it again.
     """
     table = tables.read_table(data, layout)
     for line in quality.report(quality.check_table(*table, layout)):
@@ -23,8 +26,13 @@ def import_recording(data: Path, layout: Layout, subject: str, target: Path, ann
     batch = tables.import_table(data, layout, table)
     stamps = batch.imu[0].stamp_ns
     ann = tables.import_annotations(annotations, int(stamps[0]), int(stamps[-1])) if annotations else ()
-    with RecordingWriter(target, layout, {"subject": subject, "protocol": "import", "source": f"table:{data.name}"}) as w:
-        w.write(batch)
-        for a in ann:
-            w.annotate(a)
+    session = {"subject": subject, "protocol": "import", "source": f"table:{data.name}"}
+
+    def write(tmp: Path) -> None:
+        with RecordingWriter(tmp, layout, session, wall_clock=False) as w:
+            w.write(batch)
+            for a in ann:
+                w.annotate(a)
+
+    write_new(target, write)
     return len(stamps), len(ann)

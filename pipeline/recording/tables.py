@@ -21,6 +21,7 @@ from pipeline.recording.reader import Recording
 from pipeline.rotations import euler_to_quat
 
 _MAX_LISTED = 5
+MAX_TIME_S = 9.2e9  # a time in s whose nanoseconds fit int64 (2^63 ns is 9.22e9 s), rounding included
 
 
 def _pandas() -> Any:
@@ -112,6 +113,9 @@ def import_table(path: str | Path, layout: Layout, table: tuple[Any, int, str] |
     if len(df) == 0:
         raise UserError(f"{path}: the table has no rows")
     time = _numeric(df, "time", path, first, unit)
+    outside = (time < 0) | (time >= MAX_TIME_S)  # beyond it the int64 nanoseconds would wrap
+    if outside.any():
+        raise UserError(f"{path}: time outside 0 to {MAX_TIME_S:.1e} s at {unit} {_rows(outside, first)}")
     stamp = np.round(time * 1e9).astype(np.int64)
     step = np.diff(stamp)  # in whole nanoseconds: times closer than that would be one stamp
     if (step == 0).any():
@@ -186,12 +190,13 @@ def annotation_table(rec: Recording) -> Any:
     })
 
 
-def write_table(df: Any, out: str | Path) -> Path:
-    """Write CSV or Parquet to a temporary name, then link it into place; never overwrite."""
+def write_table(df: Any, out: str | Path, option: str = "--out") -> Path:
+    """Write CSV or Parquet to a temporary name, then link it into place; never overwrite
+    (an error names ``option``, the one that gave ``out``)."""
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix not in (".csv", ".parquet"):
         raise UserError(f"{out}: export writes .csv or .parquet")
     if suffix == ".csv":
-        return write_new(out, lambda tmp: df.to_csv(tmp, index=False, float_format="%.17g"))
-    return write_new(out, lambda tmp: df.to_parquet(tmp, index=False))
+        return write_new(out, lambda tmp: df.to_csv(tmp, index=False, float_format="%.17g"), option)
+    return write_new(out, lambda tmp: df.to_parquet(tmp, index=False), option)
