@@ -19,11 +19,18 @@ class Speaker:
         return self.binary is not None
 
     def say(self, text: str) -> None:
+        """Speak ``text``, given on standard input: never an argument, where a task's text that
+        starts with ``-`` (``-w FILE``) would be read as an option."""
         if not self.binary:
             return
         self.stop()
-        self._proc = subprocess.Popen([self.binary, "-v", self.voice, "-s", str(self.rate), text],
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        self._proc = subprocess.Popen([self.binary, "-v", self.voice, "-s", str(self.rate), "--stdin"],
+                                      stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            self._proc.stdin.write(text.encode())
+            self._proc.stdin.close()
+        except OSError:  # the engine exited at once: nothing is said
+            pass
 
     def stop(self) -> None:
         if self._proc and self._proc.poll() is None:
