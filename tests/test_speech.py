@@ -34,3 +34,10 @@ def test_text_that_looks_like_an_option_is_only_spoken(tmp_path, monkeypatch):
     """A task's text such as ``-w FILE`` is never an argument (espeak-ng's -w writes a WAV file)."""
     args, spoken = engine_said(tmp_path, monkeypatch, "-w owned.wav")
     assert "-w" not in args and "--stdin" in args and spoken == "-w owned.wav"
+
+
+def test_disabled_or_missing_engine_is_silent(tmp_path, monkeypatch):
+    monkeypatch.setenv("PATH", str(tmp_path))
+    assert not Speaker().available
+    Speaker().say("nothing happens")
+    assert not Speaker(enabled=False).available
