@@ -220,33 +220,38 @@ def test_scripts_are_checked():
 
 # -- the socket link ------------------------------------------------------------------------
 
-def test_link_delivers_in_order_and_rejects_bad_messages():
+def test_link_delivers_in_order_and_closes_on_a_bad_message():
     server = PrtmServer()
     server.accepts = ["SG4"]
-    client = GestureClient(*server.address)
+    client = GestureClient.connect(*server.address, token=server.token)
     assert client.send("DG1", 0.9, 1.0) == ["SG4"]
-    with socket.create_connection(server.address) as raw:
-        reader = raw.makefile("rb")
-        for bad in (b"not json\n", b'{"seq": 1}\n', b'{"seq": 1, "gesture": "SG4", "confidence": 7, "t": 0}\n',
-                    b"x" * (MAX_LINE + 100) + b"\n"):
-            raw.sendall(bad)
-            assert "error" in json.loads(reader.readline())
-        raw.sendall(b'{"seq": 5, "gesture": "SG4", "confidence": 1.0, "t": 2.0}\n')
-        assert json.loads(reader.readline())["ack"] == 5
-        raw.sendall(b'{"seq": 5, "gesture": "SG4", "confidence": 1.0, "t": 2.0}\n')  # a duplicate
-        assert "sequence number" in json.loads(reader.readline())["error"]
-    assert [m.gesture for m in server.drain()] == ["DG1", "SG4"] and server.malformed == 5
+    for bad in (b"not json\n", b'{"seq": 1}\n', b'{"seq": 1, "gesture": "SG4", "confidence": 7, "t": 0}\n',
+                b"x" * (MAX_LINE + 100) + b"\n", b'{"seq": 5, "gesture": "SG4", "confidence": 1.0, "t": 2.0}\n' * 2):
+        with socket.create_connection(server.address) as raw, raw.makefile("rb") as reader:
+            raw.sendall(json.dumps({"token": server.token}).encode() + b"\n" + bad)
+            assert json.loads(reader.readline()) == {"ok": True}
+            if bad.count(b"\n") == 2:  # a duplicate: the first is delivered
+                assert json.loads(reader.readline())["ack"] == 5
+            assert "error" in json.loads(reader.readline()) and reader.readline() == b""  # and closed
+    assert client.send("SG4", 1.0, 2.0) == ["SG4"]  # the good connection lives on
+    assert [m.gesture for m in server.drain()] == ["DG1", "SG4", "SG4"] and server.malformed == 5
     client.close()
     server.close()
 
 
-def test_a_network_bind_needs_a_token():
-    with pytest.raises(UserError, match="shared token"):
-        PrtmServer(host="0.0.0.0")
-    server = PrtmServer(token="s3cret")
+def test_the_prtm_socket_needs_its_token_loopback_too():
+    given = PrtmServer(token="s3cret")
+    assert given.token == "s3cret"
+    given.close()
+    server = PrtmServer()
+    assert len(server.token) >= 16  # made for the run
     with pytest.raises(UserError, match="refused"):
-        GestureClient(*server.address, token="wrong").send("SG4", 1.0, 0.0)
-    assert GestureClient(*server.address, token="s3cret").send("SG4", 1.0, 0.0) == []
+        GestureClient.connect(*server.address, token="wrong")
+    with pytest.raises(UserError, match="token required"):
+        GestureClient.connect(*server.address).send("SG4", 1.0, 0.0)
+    assert GestureClient.connect(*server.address, token=server.token).send("SG4", 1.0, 0.0) == []
+    with pytest.raises(UserError, match="must not be empty"):
+        PrtmServer(token="")
     server.close()
 
 

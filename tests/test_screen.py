@@ -72,7 +72,7 @@ def test_concurrent_updates_each_count_once(screen):
 def _get_state(sock: socket.socket) -> dict:
     """One ``GET /state`` on a connected socket: the reply's JSON (the server closes the connection)."""
     sock.settimeout(30)
-    sock.sendall(b"GET /state HTTP/1.0\r\n\r\n")
+    sock.sendall(b"GET /state HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n")
     with sock, sock.makefile("rb") as reply:
         assert reply.readline().split()[1] == b"200"
         return json.loads(reply.read().split(b"\r\n\r\n", 1)[1])

@@ -21,7 +21,7 @@ import numpy as np
 
 from pipeline.bundle.load import Bundle
 from pipeline.frames import Annotation, Batch
-from pipeline.runtime.link import GestureClient, PrtmServer
+from pipeline.runtime.link import GestureClient, PrtmLink
 from pipeline.runtime.prtm import Prtm
 from pipeline.runtime.recognizer import Gesture, Recognizer, RecognizerConfig
 from pipeline.runtime.robots.base import Robot, RobotError, RobotState
@@ -93,7 +93,7 @@ class Runtime:
         self._arm: tuple[float, tuple[float, ...]] | None = None  # the arm's joints at the last pass
         self.watchdog = FrameWatchdog(config.frame_timeout_s)
         self.stats = Stats()
-        self.server: PrtmServer | None = None
+        self.link: PrtmLink | None = None
         self.client: GestureClient | None = None
         self.t0_ns: int | None = None
         self.now = 0.0
@@ -113,9 +113,9 @@ class Runtime:
         self.robot.connect()
         mode = self.robot.state().extra.get("mode")
         self._log("robot", command="connect", **({"mode": mode} if mode else {}))
-        self.server = PrtmServer()
-        self.client = GestureClient(*self.server.address)
-        self.server.accepts = self.prtm.accepted_gestures()
+        self.link = PrtmLink()  # a socket pair: no port another process could reach
+        self.client = self.link.pair()
+        self.link.accepts = self.prtm.accepted_gestures()
         self._effects()
 
     def close(self) -> None:
@@ -124,7 +124,7 @@ class Runtime:
         if self.snapshot is not None:
             self.robot.snapshot(self.snapshot)
         self.robot.disconnect()
-        for part in (self.client, self.server, self.screen):
+        for part in (self.client, self.link, self.screen):
             if part is not None:
                 part.close()
         self.source.close()
@@ -160,7 +160,7 @@ class Runtime:
         if self.writer is not None:
             self.writer.write(batch)
         self._safety(stamps, wall)
-        accepts = set(self.server.accepts)
+        accepts = set(self.link.accepts)
         for g in self.recognizer.push(batch):
             self.stats.gestures += 1
             self.last_gesture = g
@@ -169,7 +169,7 @@ class Runtime:
             if g.label in accepts:
                 self.stats.sent += 1
                 accepts = set(self.client.send(g.label, g.confidence, self.now))
-                for message in self.server.drain():
+                for message in self.link.drain():
                     self.prtm.gesture(message.gesture, self.now, (g.start_ns - self.t0_ns) / 1e9)
                 self._effects()
                 self.stats.reaction_ms.append((time.perf_counter() - wall) * 1e3)
@@ -180,7 +180,7 @@ class Runtime:
         self._robot_changes(state)
         self.prtm.robot(state, self.now)
         self._effects()
-        self.server.accepts = self.prtm.accepted_gestures()
+        self.link.accepts = self.prtm.accepted_gestures()
         if self.script is not None:
             self.script.tick(self.now)
         if self.screen is not None:

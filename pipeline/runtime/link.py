@@ -1,12 +1,17 @@
-"""The socket link between the recognizer and the PRTM (section 3: TCP/IP), as JSON lines.
+"""The link between the recognizer and the PRTM (section 3: TCP/IP), as JSON lines.
 
 The recognizer sends one line per gesture, ``{"seq": n, "gesture": "SG4", "confidence": 0.97,
 "t": 12.34}``, and waits for the PRTM's reply, ``{"ack": n, "accepts": ["SG4", ...]}`` (the
 gestures the PRTM acts on now, which the recognizer uses to gate what it sends), or
-``{"error": "..."}`` for a line it rejects. The server binds to 127.0.0.1 unless told
-otherwise; any other address needs a shared ``token``, which a client sends first as
-``{"token": "..."}``. Malformed, oversized (over ``MAX_LINE`` bytes) and out-of-order messages
-are counted and answered with an error, never acted on.
+``{"error": "..."}`` for a line it rejects. A malformed, oversized (over ``MAX_LINE`` bytes) or
+out-of-order line is counted, answered with an error and closes its connection; it is never
+acted on.
+
+Nobody but the recognizer may talk to the PRTM. When both run in one process (``hri deploy``),
+:meth:`PrtmLink.pair` joins them by a socket pair: no port, nothing another process can reach.
+:class:`PrtmServer` serves the same protocol over TCP for a recognizer on another machine; every
+connection there starts with the run's token, ``{"token": "..."}``, loopback included, since
+any local process can reach a loopback port. Both serve a connection with the same code.
 """
 
 from __future__ import annotations
@@ -14,13 +19,16 @@ from __future__ import annotations
 import json
 import math
 import queue
+import secrets
 import socket
+import socketserver
 import threading
 from dataclasses import dataclass
 from typing import Any
 
 from pipeline.errors import UserError
-from pipeline.runtime.access import check_bind, token_ok
+from pipeline.runtime.access import token_ok
+from pipeline.runtime.serving import CappedServer
 
 MAX_LINE = 4096
 
@@ -62,69 +70,71 @@ def parse(line: bytes, last_seq: int) -> Message:
     return Message(seq, gesture, float(confidence), float(t))
 
 
-class PrtmServer:
-    """Accepts recognizer connections; valid messages go to ``messages`` (a queue) in order."""
+class PrtmLink:
+    """The PRTM's end: what the recognizer's connections deliver, validated, to ``messages`` in order.
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 0, token: str | None = None):
-        check_bind(host, token, "the PRTM socket")
+    ``token`` (None: none) is asked for first on every connection. ``accepts`` is replaced whole
+    by the runtime loop (atomic), and every ack carries it."""
+
+    def __init__(self, token: str | None = None):
         self.token = token
         self.messages: queue.Queue[Message] = queue.Queue()
-        self.accepts: list[str] = []  # replaced whole by the runtime loop (atomic)
+        self.accepts: list[str] = []
         self.malformed = 0
-        self._sock = socket.create_server((host, port))
-        self.address = self._sock.getsockname()[:2]
-        self._threads: list[threading.Thread] = []
-        self._closed = threading.Event()
-        self._accept = threading.Thread(target=self._serve, name="prtm-accept", daemon=True)
-        self._accept.start()
+        self._conns: set[socket.socket] = set()  # open now; close() ends them
+        self._lock = threading.Lock()
 
-    def _serve(self) -> None:
-        while not self._closed.is_set():
+    def pair(self, timeout_s: float = 1.0) -> GestureClient:
+        """The recognizer's end of an in-process link: a socket pair, its other end served here."""
+        mine, theirs = socket.socketpair()
+        threading.Thread(target=self.serve, args=(mine,), name="prtm-link", daemon=True).start()
+        theirs.settimeout(timeout_s)
+        return GestureClient(theirs, self.token, "the PRTM link")
+
+    def serve(self, conn: socket.socket) -> None:
+        """One connection, until it ends, goes silent (its timeout) or sends a line it may not."""
+        with self._lock:
+            self._conns.add(conn)
+        try:
+            with conn, conn.makefile("rb") as reader:
+                self._lines(conn, reader)
+        finally:
+            with self._lock:
+                self._conns.discard(conn)
+
+    def _lines(self, conn: socket.socket, reader: Any) -> None:
+        last_seq, authorised = 0, self.token is None
+        while True:
             try:
-                conn, _ = self._sock.accept()
-            except OSError:
+                line = reader.readline(MAX_LINE + 2)
+            except OSError:  # the idle timeout, a reset, close()
                 return
-            t = threading.Thread(target=self._client, args=(conn,), name="prtm-client", daemon=True)
-            t.start()
-            self._threads.append(t)
-
-    def _client(self, conn: socket.socket) -> None:
-        with conn, conn.makefile("rb") as reader:
-            last_seq = 0
-            authorised = self.token is None
-            while True:
-                try:
-                    line = reader.readline(MAX_LINE + 2)
-                except OSError:
-                    return
-                if not line:
-                    return
-                if not line.endswith(b"\n"):  # oversized: drop the rest of the line
-                    self.malformed += 1
-                    while line and not line.endswith(b"\n"):
-                        line = reader.readline(MAX_LINE + 2)
-                    self._reply(conn, {"error": f"line over {MAX_LINE} bytes"})
-                    continue
+            if not line:
+                return
+            try:
+                if not line.endswith(b"\n"):
+                    raise ValueError(f"line over {MAX_LINE} bytes")
                 if not authorised:
-                    try:
-                        authorised = token_ok(json.loads(line).get("token"), self.token)
-                    except (ValueError, AttributeError, RecursionError):
-                        authorised = False
-                    if not authorised:
-                        self.malformed += 1
-                        self._reply(conn, {"error": "token required"})
-                        return
+                    self._check_token(line)
+                    authorised = True
                     self._reply(conn, {"ok": True})
                     continue
-                try:
-                    message = parse(line.strip(), last_seq)
-                except ValueError as exc:
-                    self.malformed += 1
-                    self._reply(conn, {"error": str(exc)})
-                    continue
-                last_seq = message.seq
-                self.messages.put(message)
-                self._reply(conn, {"ack": message.seq, "accepts": list(self.accepts)})
+                message = parse(line.strip(), last_seq)
+            except ValueError as exc:
+                self.malformed += 1
+                self._reply(conn, {"error": str(exc)})
+                return
+            last_seq = message.seq
+            self.messages.put(message)
+            self._reply(conn, {"ack": message.seq, "accepts": list(self.accepts)})
+
+    def _check_token(self, line: bytes) -> None:
+        try:
+            given = json.loads(line).get("token")
+        except (ValueError, AttributeError, RecursionError):  # not JSON, no object, nested too deep
+            given = None
+        if not token_ok(given, self.token):
+            raise ValueError("token required")
 
     @staticmethod
     def _reply(conn: socket.socket, data: dict[str, Any]) -> None:
@@ -142,40 +152,96 @@ class PrtmServer:
                 return out
 
     def close(self) -> None:
-        self._closed.set()
-        try:
-            self._sock.close()
-        except OSError:
-            pass
+        """End every open connection."""
+        with self._lock:
+            conns = list(self._conns)
+        for conn in conns:
+            try:
+                conn.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+
+
+class _Connection(socketserver.BaseRequestHandler):
+    server: _TcpServer
+
+    def handle(self) -> None:
+        self.server.link.serve(self.request)
+
+
+class _TcpServer(CappedServer):
+    link: PrtmServer
+
+
+class PrtmServer(PrtmLink):
+    """The link over TCP, for a recognizer on another machine (section 3).
+
+    Every connection must send ``token`` first: the one given, or one made for this run
+    (``self.token``; tell the recognizer). At most ``max_connections`` at once; one silent for
+    ``idle_s`` is closed (the recognizer connects again)."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 0, token: str | None = None, *,
+                 max_connections: int = 8, idle_s: float = 60.0):
+        if token == "":
+            raise UserError("the PRTM socket's token must not be empty (give none to have one made)")
+        super().__init__(secrets.token_urlsafe(16) if token is None else token)
+        self._server = _TcpServer((host, port), _Connection, "the PRTM socket", max_connections, idle_s)
+        self._server.link = self
+        self.address = self._server.server_address[:2]
+        self._server.start("prtm-accept")
+
+    @property
+    def refused(self) -> int:
+        """Connections closed for the cap or a thread that would not start."""
+        return self._server.refused
+
+    def close(self) -> None:
+        self._server.stop()
+        super().close()
 
 
 class GestureClient:
-    """The recognizer's end: send a gesture, wait for the PRTM's ack (and what it accepts now)."""
+    """The recognizer's end: send a gesture, wait for the PRTM's ack (and what it accepts now).
 
-    def __init__(self, host: str, port: int, token: str | None = None, timeout_s: float = 1.0):
-        try:
-            self._sock = socket.create_connection((host, port), timeout=timeout_s)
-        except OSError as exc:
-            raise UserError(f"the PRTM at {host}:{port} is unreachable ({exc.strerror or exc})") from None
-        self._reader = self._sock.makefile("rb")
+    ``sock`` is connected (see :meth:`connect`, :meth:`PrtmLink.pair`); ``token``, if any, is
+    sent first."""
+
+    def __init__(self, sock: socket.socket, token: str | None = None, where: str = "the PRTM"):
+        self._sock, self._where = sock, where
+        self._reader = sock.makefile("rb")
         self.seq = 0
         if token is not None and "error" in self._request({"token": token}):
             self.close()
-            raise UserError(f"the PRTM at {host}:{port} refused the token")
+            raise UserError(f"{where} refused the token")
+
+    @classmethod
+    def connect(cls, host: str, port: int, token: str | None = None, timeout_s: float = 1.0) -> GestureClient:
+        """A client of the :class:`PrtmServer` at ``host:port``."""
+        try:
+            sock = socket.create_connection((host, port), timeout=timeout_s)
+        except OSError as exc:
+            raise UserError(f"the PRTM at {host}:{port} is unreachable ({exc.strerror or exc})") from None
+        return cls(sock, token, f"the PRTM at {host}:{port}")
 
     def _request(self, data: dict[str, Any]) -> dict[str, Any]:
-        self._sock.sendall((json.dumps(data) + "\n").encode())
-        line = self._reader.readline(MAX_LINE + 2)
+        try:
+            self._sock.sendall((json.dumps(data) + "\n").encode())
+            line = self._reader.readline(MAX_LINE + 2)
+        except OSError as exc:
+            raise UserError(f"{self._where} did not answer ({exc.strerror or exc})") from None
         if not line:
-            raise UserError("the PRTM closed the link")
-        return json.loads(line)
+            raise UserError(f"{self._where} closed the link")
+        try:
+            return dict(json.loads(line))
+        except (ValueError, TypeError, RecursionError):
+            raise UserError(f"{self._where} sent a reply that is no JSON object") from None
 
     def send(self, gesture: str, confidence: float, t: float) -> list[str]:
         """Deliver one gesture; the gestures the PRTM accepts after it."""
         self.seq += 1
         reply = self._request({"seq": self.seq, "gesture": gesture, "confidence": round(float(confidence), 6), "t": t})
         if "error" in reply:
-            raise UserError(f"the PRTM refused gesture {gesture}: {reply['error']}")
+            raise UserError(f"{self._where} refused gesture {gesture}: {reply['error']}")
         return list(reply.get("accepts", []))
 
     def close(self) -> None:

@@ -4,21 +4,22 @@ The worker reads it from about 2 m away while gesturing, so the page is one self
 file (inline CSS and JS, nothing fetched from elsewhere) in large type that polls ``/state``
 every 200 ms and updates in place. The server is the standard library's, in a daemon thread, so
 the cell PC needs nothing extra. It binds to loopback by default; any other address exposes the
-robot's state to the network and so needs a token on every request.
+robot's state to the network and so needs a token on every request. It answers only requests for
+the Host names of this machine's loopback or its bind (no DNS rebinding), with a capped number of
+connections at once (``pipeline.runtime.serving``).
 """
 
 from __future__ import annotations
 
 import json
-import socket
-import sys
 import threading
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, HTTPServer
 from typing import Self
 from urllib.parse import parse_qs, urlsplit
 
-from pipeline.errors import UserError
-from pipeline.runtime.access import check_bind, token_ok
+from pipeline.runtime.access import check_bind, host_ok, token_ok
+from pipeline.runtime.serving import CappedServer
 
 _PAGE = b"""<!doctype html>
 <html lang="en">
@@ -135,25 +136,10 @@ poll();
 """
 
 
-class _Server(ThreadingHTTPServer):
-    daemon_threads = True
-    # The listen backlog: polls that arrive while this thread cannot run (a busy PC, the GIL)
-    # wait in the kernel's queue. The default 5 drops the SYNs beyond it, which then wait for
-    # the client's retransmit (1 s, then 3 s) or time out: a stale screen for nothing.
-    request_queue_size = 128
-
-    def __init__(self, address: tuple[str, int], screen: Screen):
+class _Server(CappedServer, HTTPServer):
+    def __init__(self, address: tuple[str, int], screen: Screen, max_connections: int, idle_s: float):
         self.screen = screen
-        super().__init__(address, _Handler)
-
-    def handle_error(self, request, client_address) -> None:
-        """A browser that closes its tab mid-reply is normal, not an error worth a traceback."""
-        if not isinstance(sys.exc_info()[1], ConnectionError):
-            super().handle_error(request, client_address)
-
-
-class _Server6(_Server):
-    address_family = socket.AF_INET6
+        super().__init__(address, _Handler, "the screen", max_connections, idle_s)
 
 
 class _Handler(BaseHTTPRequestHandler):
@@ -162,7 +148,11 @@ class _Handler(BaseHTTPRequestHandler):
     def do_GET(self) -> None:
         screen = self.server.screen
         url = urlsplit(self.path)
-        if not screen._authorised(self.headers.get("X-HRI-Token"), parse_qs(url.query).get("token", [])):
+        if not host_ok(self.headers.get_all("Host", []), screen.host):  # a rebound name: nothing, not even why
+            self.send_response(HTTPStatus.MISDIRECTED_REQUEST)
+            self.send_header("Content-Length", "0")
+            self.end_headers()
+        elif not screen._authorised(self.headers.get("X-HRI-Token"), parse_qs(url.query).get("token", [])):
             self.send_error(403, "missing or wrong token")
         elif url.path == "/":
             self._send(_PAGE, "text/html; charset=utf-8")
@@ -193,31 +183,28 @@ class Screen:
 
     ``port=0`` picks a free port (see ``url`` after ``start``). A non-loopback ``host`` needs a
     ``token``; with one, every request must carry it as ``?token=`` or an ``X-HRI-Token`` header
-    (open the page as ``url + "?token=..."``: its polls pass the query on).
+    (open the page as ``url + "?token=..."``: its polls pass the query on). At most
+    ``max_connections`` at once (a page polls on a new one five times a second); one silent for
+    ``idle_s`` is closed.
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 0, token: str | None = None):
+    def __init__(self, host: str = "127.0.0.1", port: int = 0, token: str | None = None, *,
+                 max_connections: int = 128, idle_s: float = 5.0):
         check_bind(host, token, "the screen")
         self.host, self.port, self.token = host, port, token or None
+        self.max_connections, self.idle_s = max_connections, idle_s
         self._lock = threading.Lock()
         self._state: dict = {}
         self._version = 0
         self._server: _Server | None = None
-        self._thread: threading.Thread | None = None
 
     def start(self) -> Self:
         """Bind and serve in a daemon thread; returns self so ``with Screen().start() as s`` works."""
         if self._server is not None:
             raise RuntimeError("screen already started")
-        cls = _Server6 if ":" in self.host else _Server
-        try:
-            self._server = cls((self.host, self.port), self)
-        except OSError as e:
-            raise UserError(f"cannot serve the screen on {self.host}:{self.port}: {e.strerror or e}") from None
+        self._server = _Server((self.host, self.port), self, self.max_connections, self.idle_s)
         self.port = self._server.server_address[1]
-        self._thread = threading.Thread(target=self._server.serve_forever, kwargs={"poll_interval": 0.05},
-                                        name="hri-screen", daemon=True)  # close() waits one poll at most
-        self._thread.start()
+        self._server.start("hri-screen")
         return self
 
     @property
@@ -248,10 +235,8 @@ class Screen:
         """Stop serving and wait for the server thread; safe to call twice or before ``start``."""
         if self._server is None:
             return
-        self._server.shutdown()
-        self._server.server_close()
-        self._thread.join()
-        self._server = self._thread = None
+        self._server.stop()
+        self._server = None
 
     def __enter__(self) -> Self:
         return self

@@ -5,8 +5,9 @@
   and shown, the arm held, a reconnect once the app is restarted after a lost link, and no motion
   command ever again without a new validation.
 - A real ``PrtmServer`` fed arbitrary lines (hypothesis), what it accepts fed into a ``Prtm`` as
-  ``deploy.py`` does: malformed lines are counted, answered with an error and never acted on.
-- Loopback binds, tokens off loopback, subject ids inside the workspace, bundles verified before
+  ``deploy.py`` does: malformed lines are counted, answered with an error, close their connection
+  and are never acted on.
+- Loopback binds, the PRTM socket's token everywhere, the screen's off loopback, subject ids inside the workspace, bundles verified before
   ``hri deploy`` uses them, and no unsafe deserialisation or code evaluation in the sources.
 """
 
@@ -27,6 +28,7 @@ pytestmark = pytest.mark.faults
 
 from conftest import PRTM_EVENTS, ROOT, invoke_hri, prtm_event  # noqa: E402
 from fake_kst import FakeKstServer  # noqa: E402
+from prtm_peer import closed, connect  # noqa: E402
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
@@ -156,7 +158,7 @@ def test_a_robot_link_fault_mid_motion_is_a_safe_stop_and_nothing_moves_again_wi
     reason, _ = FAULTS[mode]
     runtime, entries, screen, received, connections, unknown = _fault_run(deploy_workspace, mode)
     assert runtime.script.done and screen.closed
-    assert runtime.server.address[0] == "127.0.0.1"  # the runtime's own PRTM socket
+    assert runtime.link.token is None and not hasattr(runtime.link, "address")  # an in-process pair, no port
     assert not unknown  # every line sent was one the server has, and none was lost in its slot
 
     # the fault: moving -> safe, the robot stopped, the reason said and shown
@@ -207,6 +209,7 @@ LABELS = sorted(MAPPING.gestures)
 
 def _message(seq, gesture="SG2", confidence=0.9, t=1.0) -> bytes:
     return json.dumps({"seq": seq, "gesture": gesture, "confidence": confidence, "t": t}).encode()
+
 
 
 #: One field of an otherwise valid message replaced by a value of the wrong type or range.
@@ -282,8 +285,7 @@ def test_the_prtm_behind_its_socket_only_acts_on_valid_messages_and_keeps_its_ru
     prtm.outbox.clear()
     server = PrtmServer()
     server.accepts = prtm.accepted_gestures()
-    raw = socket.create_connection(server.address, timeout=5)
-    reader = raw.makefile("rb")
+    raw, reader = connect(server)
     last_seq, malformed, now = 0, 0, 0.0
     try:
         for event in events:
@@ -291,8 +293,7 @@ def test_the_prtm_behind_its_socket_only_acts_on_valid_messages_and_keeps_its_ru
             if kind == "reconnect":
                 reader.close()
                 raw.close()
-                raw = socket.create_connection(server.address, timeout=5)
-                reader, last_seq = raw.makefile("rb"), 0
+                (raw, reader), last_seq = connect(server), 0
                 continue
             if kind in PRTM_EVENTS:
                 now += event[1] if kind == "tick" else 0.04
@@ -311,6 +312,10 @@ def test_the_prtm_behind_its_socket_only_acts_on_valid_messages_and_keeps_its_ru
                 malformed += 1
                 assert set(reply) == {"error"} and reply["error"], (event, reply)
                 assert got == []
+                assert closed(reader), event  # and the connection is closed
+                reader.close()
+                raw.close()
+                (raw, reader), last_seq = connect(server), 0
             else:
                 last_seq = seq
                 assert reply == {"ack": seq, "accepts": accepts}, (event, reply)
@@ -339,29 +344,23 @@ def test_the_prtm_behind_its_socket_only_acts_on_valid_messages_and_keeps_its_ru
 @pytest.mark.parametrize("line", [_message(1, t=10**400), _message(1, confidence=0.5, t=-10**400),
                                   b"[" * 1500 + b"]" * 1500, b'{"token": ' + b"[" * 1500 + b"]" * 1500 + b"}"],
                          ids=["t-too-big-for-a-float", "t-too-small", "deep-nesting", "deep-nesting-as-token"])
-def test_lines_that_break_the_parser_are_refused_and_the_connection_lives_on(line):
+def test_lines_that_break_the_parser_are_refused_and_close_the_connection(line):
     """Regression: these raised OverflowError / RecursionError in the connection's thread, which
     died without an error reply, uncounted."""
     server = PrtmServer()
     try:
-        with socket.create_connection(server.address, timeout=5) as raw:
-            reader = raw.makefile("rb")
-            raw.sendall(line + b"\n")
-            assert "error" in json.loads(reader.readline())
-            raw.sendall(_message(1, STOP) + b"\n")
-            assert json.loads(reader.readline())["ack"] == 1
-        assert server.malformed == 1 and [m.gesture for m in server.drain()] == [STOP]
+        for authorise in (True, False):  # as the first gesture after the token, and as the token
+            raw, reader = connect(server, authorise)
+            with raw, reader:
+                raw.sendall(line + b"\n" + _message(1, STOP) + b"\n")
+                assert "error" in json.loads(reader.readline()) and closed(reader)
+            raw, reader = connect(server)
+            with raw, reader:  # a new connection is served
+                raw.sendall(_message(1, STOP) + b"\n")
+                assert json.loads(reader.readline())["ack"] == 1
+        assert server.malformed == 2 and [m.gesture for m in server.drain()] == [STOP] * 2
     finally:
         server.close()
-    token_server = PrtmServer(token="s3cret")
-    try:
-        with socket.create_connection(token_server.address, timeout=5) as raw:
-            reader = raw.makefile("rb")
-            raw.sendall(line + b"\n")
-            assert json.loads(reader.readline()) == {"error": "token required"} and reader.readline() == b""
-        assert token_server.malformed == 1
-    finally:
-        token_server.close()
 
 
 # -- security: binds and tokens ----------------------------------------------------------------
@@ -402,16 +401,15 @@ def test_every_server_binds_loopback_unless_told_otherwise():
     for host in (None, "localhost"):
         server = PrtmServer() if host is None else PrtmServer(host=host)
         try:
-            assert server.address[0] == "127.0.0.1" and server._sock.getsockname()[0] == "127.0.0.1"
-            assert GestureClient(*server.address).send(STOP, 1.0, 0.0) == []  # no token on loopback
+            assert server.address[0] == "127.0.0.1" and server._server.socket.getsockname()[0] == "127.0.0.1"
+            assert GestureClient.connect(*server.address, token=server.token).send(STOP, 1.0, 0.0) == []
         finally:
             server.close()
         with (Screen() if host is None else Screen(host=host)).start() as screen:
             assert screen._server.server_address[0] == "127.0.0.1"
             assert screen.url.startswith(f"http://{host or '127.0.0.1'}:")
     for host in ("0.0.0.0", "", "::"):  # every interface, however it is spelled
-        for make in (lambda: PrtmServer(host=host), lambda: Screen(host=host), lambda: PrtmServer(host=host, token=""),
-                     lambda: Screen(host=host, token="")):
+        for make in (lambda: Screen(host=host), lambda: PrtmServer(host=host, token=""), lambda: Screen(host=host, token="")):
             with pytest.raises(UserError) as refused:
                 make()
             message = str(refused.value)
@@ -428,9 +426,13 @@ def test_hri_deploy_serves_its_screen_on_loopback(deploy_workspace, tmp_path):
 
 def test_the_prtm_socket_off_loopback_needs_its_token_on_every_connection(network_host):
     host, reach = network_host
-    with pytest.raises(UserError, match="shared token") as refused:
-        PrtmServer(host=host)
-    assert "\n" not in str(refused.value)
+    made = PrtmServer(host=host)  # no token given: one is made for the run
+    try:
+        with pytest.raises(UserError, match="token required"):
+            GestureClient.connect(reach, made.address[1]).send(STOP, 1.0, 0.0)
+        assert GestureClient.connect(reach, made.address[1], token=made.token).send(STOP, 1.0, 0.0) == []
+    finally:
+        made.close()
     server = PrtmServer(host=host, token="s3cret")
     try:
         assert server.address[0] == host
@@ -444,8 +446,8 @@ def test_the_prtm_socket_off_loopback_needs_its_token_on_every_connection(networ
                     assert json.loads(reader.readline()) == {"error": "token required"}
                     assert reader.readline() == b""  # and the connection is closed: the second line went nowhere
             with pytest.raises(UserError, match="refused the token"):
-                GestureClient(reach, port, token="wrong")
-            client = GestureClient(reach, port, token="s3cret")
+                GestureClient.connect(reach, port, token="wrong")
+            client = GestureClient.connect(reach, port, token="s3cret")
             assert client.send(STOP, 1.0, float(attempt)) == []
             client.close()
         assert [m.gesture for m in server.drain()] == [STOP] * 3  # only the authorised connections' messages
