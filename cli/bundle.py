@@ -9,6 +9,7 @@ import typer
 from rich.table import Table
 
 from cli.common import console, params, workspace
+from pipeline import jsonfiles
 from pipeline.errors import UserError
 
 app = typer.Typer(help="Inspect and verify bundles.", no_args_is_help=True)
@@ -57,7 +58,7 @@ def export_cmd(
     calibration = calibration or dataset_calibration_path(ws, next(iter(found.values())), params().get("dataset.calibration"))
     cal = load_calibration(calibration) if calibration else None
     metrics_path = ws.artifacts / "reports" / "metrics.json"
-    metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None
+    metrics = jsonfiles.parse(metrics_path.read_bytes(), str(metrics_path)) if metrics_path.is_file() else None
     info = export.manifest_info(found, record, cal, sha256_file(calibration) if calibration else None, metrics, model, notes)
     path, manifest = export.write(ws.artifacts / "bundles", {k: heads[(k, model)] for k in found}, held_out, info, version)
     for kind, p in manifest["parity"].items():

@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from pipeline import jsonfiles
 from pipeline.errors import UserError
 from pipeline.features.arm import arm_vectors, dg_vector
 from pipeline.features.resample import auto_eta, flat_names, flatten, resample
@@ -282,7 +283,9 @@ def load(path: str | Path) -> Dataset:
     raw = (table.schema.metadata or {}).get(METADATA_KEY)
     if raw is None or "x" not in table.column_names:
         raise UserError(f"{path}: not an hri dataset (no '{METADATA_KEY.decode()}' metadata)")
-    meta = json.loads(raw)
+    meta = jsonfiles.parse(raw, f"{path}: its '{METADATA_KEY.decode()}' metadata")
+    if not isinstance(meta, dict):
+        raise UserError(f"{path}: its '{METADATA_KEY.decode()}' metadata is not a mapping")
     if meta.get("schema_version") != SCHEMA_VERSION:
         raise UserError(f"{path}: dataset schema {meta.get('schema_version')!r}, this hri reads {SCHEMA_VERSION}; rebuild it")
     names = tuple(meta["feature_names"])

@@ -31,9 +31,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import UserError
+from pipeline.errors import UserError, clip, quote
 from pipeline.frames import QUANTITY_AXES
-from pipeline.yamlfiles import builtin_names, load
+from pipeline.yamlfiles import builtin_names, finite, load
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,9 @@ class TableFormat:
 
 
 SKIP = "-"  # a table column the import ignores
+#: Sample rates hri accepts: the IMUs it knows run at 25-1000 Hz; beyond this range a rate
+#: is a typo (or an attack: 1e-300 Hz makes the period infinite).
+RATE_HZ = (0.1, 10_000.0)
 
 
 @dataclass(frozen=True)
@@ -108,7 +111,7 @@ class Layout:
         for s in self.sites:
             if s.name == name:
                 return s
-        raise UserError(f"layout {self.name!r} has no site {name!r} (sites: {', '.join(self.site_names)})")
+        raise UserError(f"layout {quote(self.name)} has no site {quote(name)} (sites: {clip(', '.join(self.site_names))})")
 
     def to_dict(self) -> dict[str, Any]:
         """The YAML form, fully spelled out; ``from_dict(to_dict())`` is the identity."""
@@ -137,7 +140,14 @@ class Layout:
 
 
 def _fail(source: str, field: str, why: str) -> UserError:
-    return UserError(f"{source}: field '{field}': {why}")
+    return UserError(f"{source}: field '{clip(field, 100)}': {why}")
+
+
+def _number(v: Any, source: str, field: str) -> float:
+    x = finite(v)
+    if x is None:
+        raise _fail(source, field, f"{quote(v)} is not a finite number")
+    return x
 
 
 def _numbers(value: Any, n: int, source: str, field: str, default: float) -> list[float]:
@@ -146,13 +156,7 @@ def _numbers(value: Any, n: int, source: str, field: str, default: float) -> lis
     values = value if isinstance(value, list) else [value] * n
     if len(values) != n:
         raise _fail(source, field, f"needs 1 or {n} numbers, got {len(values)}")
-    out = []
-    for v in values:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise _fail(source, field, f"{v!r} is not a number")
-        if v != v or v in (float("inf"), float("-inf")):
-            raise _fail(source, field, f"{v!r} is not finite")
-        out.append(float(v))
+    out = [_number(v, source, field) for v in values]
     if field.endswith(".scale") and any(v == 0 for v in out):
         raise _fail(source, field, "a scale of 0 would erase the signal")
     return out
@@ -163,13 +167,13 @@ def _parse(data: Any, source: str) -> Layout:
         raise UserError(f"{source}: a layout is a mapping with name, rate_hz and sites")
     unknown = set(data) - {"name", "rate_hz", "sites", "table"}
     if unknown:
-        raise _fail(source, sorted(unknown)[0], "unknown field (expected name, rate_hz, sites, table)")
+        raise _fail(source, sorted(map(str, unknown))[0], "unknown field (expected name, rate_hz, sites, table)")
     name = data.get("name")
     if not isinstance(name, str) or not name:
         raise _fail(source, "name", "missing or not a string")
-    rate = data.get("rate_hz")
-    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not rate > 0:
-        raise _fail(source, "rate_hz", f"must be a positive number, got {rate!r}")
+    rate = _number(data.get("rate_hz"), source, "rate_hz")
+    if not RATE_HZ[0] <= rate <= RATE_HZ[1]:
+        raise _fail(source, "rate_hz", f"must be {RATE_HZ[0]:g} to {RATE_HZ[1]:g} Hz, got {rate:g}")
     sites_data = data.get("sites")
     if not isinstance(sites_data, dict) or not sites_data:
         raise _fail(source, "sites", "missing or empty (a mapping of site name to quantities)")
@@ -191,12 +195,12 @@ def _parse(data: Any, source: str) -> Layout:
                 raise _fail(source, qfield, "give the axes, e.g. 'xyz' or {axes: xz, scale: 0.01}")
             extra = set(spec) - {"axes", "scale", "offset"}
             if extra:
-                raise _fail(source, f"{qfield}.{sorted(extra)[0]}", "unknown field (expected axes, scale, offset)")
+                raise _fail(source, f"{qfield}.{sorted(map(str, extra))[0]}", "unknown field (expected axes, scale, offset)")
             axes = spec["axes"]
             axes = list(axes) if isinstance(axes, str) else axes
             allowed = QUANTITY_AXES[quantity]
             if not isinstance(axes, list) or not axes or any(a not in allowed for a in axes):
-                raise _fail(source, f"{qfield}.axes", f"axes must be drawn from {''.join(allowed)}, got {spec['axes']!r}")
+                raise _fail(source, f"{qfield}.axes", f"axes must be drawn from {''.join(allowed)}, got {quote(spec['axes'])}")
             if len(set(axes)) != len(axes):
                 raise _fail(source, f"{qfield}.axes", "an axis is listed twice")
             if quantity in ("quat", "euler") and len(axes) != len(allowed):
@@ -209,7 +213,7 @@ def _parse(data: Any, source: str) -> Layout:
             raise _fail(source, field, "give the orientation once, as quat or as euler")
         sites.append(Site(site_name, tuple(channels)))
     channel_names = [c.name for s in sites for c in s.channels]
-    return Layout(name=name, rate_hz=float(rate), sites=tuple(sites), table=_table(data.get("table"), channel_names, source))
+    return Layout(name=name, rate_hz=rate, sites=tuple(sites), table=_table(data.get("table"), channel_names, source))
 
 
 def _table(data: Any, channels: list[str], source: str) -> TableFormat:
@@ -219,7 +223,7 @@ def _table(data: Any, channels: list[str], source: str) -> TableFormat:
         raise _fail(source, "table", "a mapping with columns and time_scale")
     extra = set(data) - {"columns", "time_scale"}
     if extra:
-        raise _fail(source, f"table.{sorted(extra)[0]}", "unknown field (expected columns, time_scale)")
+        raise _fail(source, f"table.{sorted(map(str, extra))[0]}", "unknown field (expected columns, time_scale)")
     columns = data.get("columns", [])
     if not isinstance(columns, list) or any(not isinstance(c, str) for c in columns):
         raise _fail(source, "table.columns", "a list of column names in file order")
@@ -227,12 +231,12 @@ def _table(data: Any, channels: list[str], source: str) -> TableFormat:
         named = [c for c in columns if c != SKIP]
         unknown = [c for c in named if c != "time" and c not in channels]
         if unknown:
-            raise _fail(source, "table.columns", f"{unknown[0]!r} is not 'time', '{SKIP}' or a channel of the sites")
+            raise _fail(source, "table.columns", f"{quote(unknown[0])} is not 'time', '{SKIP}' or a channel of the sites")
         if len(set(named)) != len(named):
             raise _fail(source, "table.columns", "a column is named twice")
         missing = [c for c in ["time", *channels] if c not in named]
         if missing:
-            raise _fail(source, "table.columns", f"{missing[0]!r} has no column")
+            raise _fail(source, "table.columns", f"{quote(missing[0])} has no column")
     scale = _numbers(data.get("time_scale"), 1, source, "table.time_scale", 1.0)[0]
     if not scale > 0:
         raise _fail(source, "table.time_scale", f"must be positive, got {scale}")

@@ -13,10 +13,12 @@ import copy
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import UserError
+from pipeline.errors import UserError, clip, quote
 from pipeline.yamlfiles import read_file
 
 FILE = "params.yaml"
+MAX_MAGNITUDE = 1e12  # no parameter comes near it; beyond, a value is a typo (or 400 digits of one)
+MAX_HIDDEN = 100_000  # units in one layer: the paper's are 20 and 50
 
 DEFAULTS: dict[str, Any] = {
     "subjects": {"all": ["A", "B", "C", "D", "E", "F", "G"], "train": ["A", "B"], "experts": ["A", "B"]},
@@ -36,24 +38,26 @@ def _check(value: Any, default: Any, key: str, source: str) -> Any:
     if isinstance(default, dict):
         if not isinstance(value, dict):
             raise UserError(f"{source}: '{key}' is a mapping")
-        unknown = sorted(set(value) - set(default))
+        unknown = sorted(map(str, set(value) - set(default)))
         if unknown:
-            raise UserError(f"{source}: unknown parameter '{key + '.' if key else ''}{unknown[0]}' "
+            raise UserError(f"{source}: unknown parameter '{key + '.' if key else ''}{clip(unknown[0], 100)}' "
                             f"(known: {', '.join(default)})")
         return {k: _check(value[k], d, f"{key}.{k}" if key else k, source) if k in value else copy.deepcopy(d)
                 for k, d in default.items()}
     if key.endswith(".hidden"):  # one layer's size, or a list of layer sizes
         sizes = value if isinstance(value, list) else [value]
-        if not sizes or any(isinstance(s, bool) or not isinstance(s, int) or s < 1 for s in sizes):
-            raise UserError(f"{source}: '{key}' is a positive whole number or a list of them, got {value!r}")
+        if not sizes or any(isinstance(s, bool) or not isinstance(s, int) or not 1 <= s <= MAX_HIDDEN for s in sizes):
+            raise UserError(f"{source}: '{key}' is a positive whole number (at most {MAX_HIDDEN}) or a list of them, got {quote(value)}")
         return value
     if isinstance(default, bool) != isinstance(value, bool) or (
             not isinstance(default, bool) and isinstance(default, (int, float)) and not isinstance(value, (int, float))):
-        raise UserError(f"{source}: '{key}' must be like {default!r}, got {value!r}")
+        raise UserError(f"{source}: '{key}' must be like {quote(default)}, got {quote(value)}")
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and not abs(value) <= MAX_MAGNITUDE:  # NaN too
+        raise UserError(f"{source}: '{key}' must be a finite number of magnitude at most {MAX_MAGNITUDE:g}, got {quote(value)}")
     if isinstance(default, int) and not isinstance(default, bool) and isinstance(value, float) and value != int(value):
-        raise UserError(f"{source}: '{key}' must be a whole number, got {value!r}")
+        raise UserError(f"{source}: '{key}' must be a whole number, got {quote(value)}")
     if isinstance(default, (str, list)) and not isinstance(value, type(default)):
-        raise UserError(f"{source}: '{key}' must be like {default!r}, got {value!r}")
+        raise UserError(f"{source}: '{key}' must be like {quote(default)}, got {quote(value)}")
     return type(default)(value) if isinstance(default, (int, float)) and not isinstance(default, bool) else value
 
 

@@ -24,9 +24,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import UserError
-from pipeline.yamlfiles import builtin_names, load
+from pipeline.errors import UserError, clip, quote
+from pipeline.yamlfiles import builtin_names, finite, load
 
+MAX_STEP_S = 3600.0  # one prompted step; the paper's longest is 12 s
+MAX_REPETITIONS = 10_000  # the paper's protocol repeats each gesture 60 times
 STEP_KINDS = ("ready", "walk", "rest", "calibration-static", "calibration-motion", "sg", "dg", "composed")
 
 
@@ -77,15 +79,17 @@ def load_protocol(spec: str | Path) -> Protocol:
 
 def _positive(section: dict, key: str, default: float, source: str, where: str) -> float:
     value = section.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
-        raise UserError(f"{source}: field '{where}.{key}': must be a positive number, got {value!r}")
+    if not 0 < (finite(value) or 0) <= MAX_STEP_S:
+        raise UserError(f"{source}: field '{where}.{key}': must be a number of seconds above 0 and at most "
+                        f"{MAX_STEP_S:g}, got {quote(value)}")
     return float(value)
 
 
 def _count(section: dict, key: str, default: int, source: str, where: str) -> int:
     value = section.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise UserError(f"{source}: field '{where}.{key}': must be a whole number >= 1, got {value!r}")
+    if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_REPETITIONS:
+        raise UserError(f"{source}: field '{where}.{key}': must be a whole number from 1 to {MAX_REPETITIONS}, "
+                        f"got {quote(value)}")
     return value
 
 
@@ -96,8 +100,14 @@ def expand(data: Any, source: str = "protocol") -> Protocol:
     sections = data.get("sections")
     if not isinstance(sections, list) or not sections:
         raise UserError(f"{source}: field 'sections': missing or empty")
-    prompts = {**_DEFAULT_PROMPTS, **(data.get("prompts") or {})}
-    rng = random.Random(data.get("seed", 0))
+    given = data.get("prompts") or {}
+    if not isinstance(given, dict) or not all(isinstance(v, str) for v in given.values()):
+        raise UserError(f"{source}: field 'prompts': a mapping of step kind or label to the text shown")
+    prompts = {**_DEFAULT_PROMPTS, **given}
+    seed = data.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise UserError(f"{source}: field 'seed': a whole number, got {quote(seed)}")
+    rng = random.Random(seed)
     steps: list[Step] = []
 
     def add(kind: str, label: str, repetition: int, seconds: float, parts: tuple[str, ...] = ()) -> None:
@@ -109,7 +119,7 @@ def expand(data: Any, source: str = "protocol") -> Protocol:
             raise UserError(f"{source}: field 'sections[{i}]': one of calibration, gestures, composed, walk")
         (kind, section), = entry.items()
         section = section or {}
-        where = f"sections[{i}].{kind}"
+        where = f"sections[{i}].{clip(str(kind), 100)}"
         if not isinstance(section, dict):
             raise UserError(f"{source}: field '{where}': must be a mapping")
         if kind != "walk":

@@ -8,10 +8,10 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
+from pipeline import jsonfiles
 from pipeline.errors import UserError
 from pipeline.features.scaling import RangeScaler
 from pipeline.fileio import write_atomic, write_json
@@ -52,13 +52,14 @@ def load(folder: str | Path) -> tuple[dict[tuple[str, str], Head], dict[str, Any
     if not path.is_file():
         raise UserError(f"no trained models in {folder} (run hri train)")
     try:
-        record = json.loads(path.read_text())
+        record = jsonfiles.parse(path.read_bytes(), str(path))
         heads = {}
         for e in record["heads"]:
             stem = folder / f"{e['kind']}-{e['method']}"
-            scaler = RangeScaler.from_dict(json.loads(Path(f"{stem}.scaler.json").read_text()), f"{stem}.scaler.json")
+            scaler = RangeScaler.from_dict(jsonfiles.parse(Path(f"{stem}.scaler.json").read_bytes(), f"{stem}.scaler.json"),
+                                         f"{stem}.scaler.json")
             heads[(e["kind"], e["method"])] = Head(e["kind"], e["method"], scaler, _model(stem, e), e["fit_seconds"], e)
-    except (KeyError, TypeError, json.JSONDecodeError, FileNotFoundError) as exc:
+    except (KeyError, TypeError, UserError, FileNotFoundError) as exc:
         raise UserError(f"{folder}: the trained models are incomplete or damaged ({exc}); run hri train again") from None
     return heads, record
 

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import UserError
+from pipeline.errors import UserError, quote
 from pipeline.protocol import Step
-from pipeline.yamlfiles import read_file
+from pipeline.yamlfiles import finite, read_file
 
 _HOLD = {"ready": 6.0, "aside": 5.5, "walk": 14.0, "rest": 2.5, "sg": 3.0, "dg": 5.5, "composed": 9.0, "wait": 0.0}
 _GESTURE = re.compile(r"^(SG\d+|DG\d+|DG\d+\+SG\d+)$")
@@ -67,12 +67,13 @@ def parse_script(data: Any, source: str) -> Script:
         try:
             kind = "wait" if do is None else _kind(str(do))
         except ValueError:
-            raise UserError(f"{where}: do must be ready, aside, walk, rest, SGn, DGn or DGn+SGm, got {do!r}") from None
+            raise UserError(f"{where}: do must be ready, aside, walk, rest, SGn, DGn or DGn+SGm, got {quote(do)}") from None
         hold = raw.get("wait", raw.get("hold_s", _HOLD[kind]))
         timeout = raw.get("timeout_s", 60.0)
         for key, value in (("hold_s", hold), ("timeout_s", timeout)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
-                raise UserError(f"{where}: {key} must be a number of seconds >= 0, got {value!r}")
+            seconds = finite(value)
+            if seconds is None or seconds < 0:
+                raise UserError(f"{where}: {key} must be a finite number of seconds >= 0, got {quote(value)}")
         when = raw.get("when")
         if when is not None and not isinstance(when, str):
             raise UserError(f"{where}: when must be text, e.g. 'offer TOOLS'")

@@ -10,15 +10,14 @@ Gesture mapping: which library gesture means which PRTM command, chosen per user
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import UserError
+from pipeline.errors import UserError, quote
 from pipeline.runtime.robots.base import Pose
-from pipeline.yamlfiles import load
+from pipeline.yamlfiles import finite, load
 
 HAND_GUIDING = "hand-guiding"
 COMMANDS = ("attention", "select", "validation", "stop", "abort", "initialize", "next")
@@ -64,10 +63,10 @@ class Tasks:
 
 def _number(data: dict, key: str, default: float, source: str, integer: bool = False) -> Any:
     value = data.get(key, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise UserError(f"{source}: field '{key}': a positive number, got {value!r}")
+    if not (finite(value) or 0) > 0:
+        raise UserError(f"{source}: field '{key}': a positive number, got {quote(value)}")
     if integer and value != int(value):
-        raise UserError(f"{source}: field '{key}': a whole number, got {value!r}")
+        raise UserError(f"{source}: field '{key}': a whole number, got {quote(value)}")
     return int(value) if integer else float(value)
 
 
@@ -84,7 +83,7 @@ def _options(data: Any, poses: dict[str, Pose], source: str, where: str) -> tupl
         elif isinstance(value, str) and value in poses:
             out.append(Option(str(name), pose=value))
         else:
-            raise UserError(f"{source}: field '{here}': a layer, a pose name ({', '.join(poses)}) or {HAND_GUIDING}, got {value!r}")
+            raise UserError(f"{source}: field '{here}': a layer, a pose name ({', '.join(poses)}) or {HAND_GUIDING}, got {quote(value)}")
     return tuple(out)
 
 
@@ -97,7 +96,7 @@ def parse_tasks(data: Any, source: str) -> Tasks:
     poses = {str(k): Pose.from_dict(str(k), v, source) for k, v in raw.items()}
     home = data.get("home", "home")
     if home not in poses:
-        raise UserError(f"{source}: field 'home': {home!r} is not one of the poses")
+        raise UserError(f"{source}: field 'home': {quote(home)} is not one of the poses")
     tasks = Tasks(str(data.get("name", Path(source).stem)), _options(data.get("menu"), poses, source, "menu"), poses, home,
                   _number(data, "dwell_s", 3.0, source), _number(data, "passes", 3, source, integer=True),
                   _number(data, "validation_s", 8.0, source), tuple(str(s) for s in data.get("sequence") or ()),
@@ -106,7 +105,7 @@ def parse_tasks(data: Any, source: str) -> Tasks:
         raise UserError(f"{source}: field 'rel_vel': a fraction of the robot's maximum speed, at most 1")
     for name in tasks.sequence:
         if tasks.leaf(name).pose is None:
-            raise UserError(f"{source}: field 'sequence': {name!r} is not an item the robot brings")
+            raise UserError(f"{source}: field 'sequence': {quote(name)} is not an item the robot brings")
     return tasks
 
 
@@ -150,7 +149,7 @@ def parse_mapping(data: Any, source: str) -> Mapping:
     commands = {}
     for command, gesture in data.items():
         if not isinstance(gesture, str) or not _GESTURE.match(gesture):
-            raise UserError(f"{source}: {command}: a gesture is SGn, DGn or DGn+SGm, got {gesture!r}")
+            raise UserError(f"{source}: {command}: a gesture is SGn, DGn or DGn+SGm, got {quote(gesture)}")
         commands[command] = gesture
     seen: dict[str, str] = {}
     for command, gesture in commands.items():

@@ -7,9 +7,9 @@ Parquet block table per recording under ``artifacts/segments/<subject>/``.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
+from pipeline import jsonfiles
 from pipeline.errors import UserError
 from pipeline.fileio import write_atomic, write_json
 from pipeline.recording.reader import Recording
@@ -28,9 +28,9 @@ def load_calibration(path: Path) -> Calibration:
     if not path.is_file():
         raise UserError(f"calibration not found: {path} (run hri calibrate first)")
     try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError:
-        raise UserError(f"{path}: not valid JSON (a damaged calibration? run hri calibrate again)") from None
+        data = jsonfiles.parse(path.read_bytes(), str(path))
+    except UserError as exc:
+        raise UserError(f"{exc} (a damaged calibration? run hri calibrate again)") from None
     return Calibration.from_json(data, str(path))
 
 

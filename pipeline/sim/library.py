@@ -16,8 +16,8 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.errors import UserError
-from pipeline.yamlfiles import parse, read_file
+from pipeline.errors import UserError, quote
+from pipeline.yamlfiles import finite, parse, read_file
 from pipeline.sim.body import ARM_JOINTS, POSE, SIDES, TORSO_JOINTS
 
 _PARTS = {"torso": TORSO_JOINTS, **{side: ARM_JOINTS for side in SIDES}}
@@ -91,8 +91,8 @@ def _pose(spec: Any, base: np.ndarray, source: str, field: str, extra: frozenset
             where = f"{field}.{part}.{joint}"
             if joint not in joints:
                 raise _fail(source, where, f"unknown joint (expected {', '.join(joints)})")
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise _fail(source, where, f"{value!r} is not a finite number of degrees")
+            if finite(value) is None:
+                raise _fail(source, where, f"{quote(value)} is not a finite number of degrees")
             lo, hi = _RANGES[joint]
             if not lo <= value <= hi:
                 raise _fail(source, where, f"{value} degrees is outside the plausible range [{lo}, {hi}]")
@@ -135,7 +135,7 @@ def parse_library(data: Any, source: str = "gesture library") -> Library:
         for i, frame in enumerate(frames):
             where = f"{field}.keyframes[{i}]"
             t = frame.get("t") if isinstance(frame, dict) else None
-            if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+            if finite(t) is None:
                 raise _fail(source, f"{where}.t", "each keyframe needs a time t in seconds")
             if (i == 0 and t != 0) or (i > 0 and t <= times[-1]):
                 raise _fail(source, f"{where}.t", "times start at 0 and increase strictly")
