@@ -8,7 +8,6 @@ per-message path with the same result.
 
 from __future__ import annotations
 
-import json
 import struct
 import warnings
 from dataclasses import dataclass
@@ -16,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.errors import UserError
+from pipeline import jsonfiles
+from pipeline.errors import UserError, clip
 from pipeline.frames import Annotation, ImuBatch, UwbBatch
 from pipeline.layout import Layout
 from pipeline.recording import schemas as S
@@ -71,6 +71,11 @@ def _stamps(fields: dict[str, np.ndarray]) -> np.ndarray:
     return fields["sec"].astype(np.int64) * 1_000_000_000 + fields["nanosec"].astype(np.int64)
 
 
+def _message(result: Scan, i: int, topic: str) -> str:
+    """How an error names message ``i``: its place in the file, its topic and log time."""
+    return f"message {i} on {clip(topic, 100)} (log time {int(result.log_time[i])} ns)"
+
+
 def _gather(result: Scan, topic: str, mine: np.ndarray, make_dtype) -> dict[str, np.ndarray]:
     """Read every field of ``make_dtype(frame_id)`` from the messages selected by the mask ``mine``.
 
@@ -81,6 +86,11 @@ def _gather(result: Scan, topic: str, mine: np.ndarray, make_dtype) -> dict[str,
     data = result.data
     starts = result.offsets[mine] + MESSAGE_HEADER
     lengths = result.lengths[mine]
+    short = lengths < 16  # CDR header, stamp, frame id length: what every message of these types has
+    if short.any():
+        k = int(np.argmax(short))
+        raise UserError(f"{result.path}: {_message(result, int(np.flatnonzero(mine)[k]), topic)} is {int(lengths[k])} bytes, "
+                        "too short for its type")
     if (strided(data, "<u4")[starts] != int.from_bytes(S.CDR_LE, "little")).any():
         raise UserError(f"{result.path}: messages on {topic} are not little-endian CDR")
     out: dict[str, np.ndarray] = {}
@@ -119,8 +129,10 @@ def restore_channels(result: Scan) -> None:
     if not session or "channels" not in session:
         return
     try:
-        table = {int(cid): (topic, schema) for cid, (topic, schema) in json.loads(session["channels"]).items()}
-    except (ValueError, TypeError):
+        table = {int(cid): (topic, schema) for cid, (topic, schema) in jsonfiles.parse(session["channels"], "").items()}
+    except (UserError, ValueError, TypeError, AttributeError):
+        return  # a damaged table restores nothing; the channels the file declares still read
+    if not all(isinstance(v, str) for pair in table.values() for v in pair):
         return
     schema_ids = {name: sid for sid, (name, _e, _d) in result.schemas.items()}
     for cid, (topic, schema) in table.items():
@@ -139,10 +151,9 @@ def decode(result: Scan) -> Recording:
     session = next((m for name, m in result.metadata if name == SESSION_METADATA), None)
     if session is None:
         raise UserError(f"{path}: not an hri recording (no '{SESSION_METADATA}' metadata record)")
-    try:
-        layout = Layout.from_dict(json.loads(session["layout"]), f"{path} layout")
-    except (KeyError, json.JSONDecodeError):
-        raise UserError(f"{path}: the '{SESSION_METADATA}' metadata has no readable layout") from None
+    if "layout" not in session:
+        raise UserError(f"{path}: the '{SESSION_METADATA}' metadata has no layout")
+    layout = Layout.from_dict(jsonfiles.parse(session["layout"], f"{path}: the '{SESSION_METADATA}' layout"), f"{path} layout")
     channel_of = result.channel
     logs_all = result.log_time
     empty = np.empty(0, np.int64)
@@ -173,7 +184,10 @@ def decode(result: Scan) -> Recording:
             uwb = UwbBatch(_stamps(f), logs, f["v"])
         elif schema == S.ANNOTATION:
             for i in np.flatnonzero(mine).tolist():
-                annotations.append(Annotation(*S.decode_annotation(result.payload(i))))
+                try:
+                    annotations.append(Annotation(*S.decode_annotation(result.payload(i))))
+                except ValueError as exc:
+                    raise UserError(f"{path}: {_message(result, i, topic)} is not a readable annotation ({exc})") from None
     sites = {}
     for name, p in parts.items():
         stamp = p.get("stamp", p.get("mag_stamp", empty))

@@ -30,6 +30,15 @@ MESSAGE_HEADER = 31  # opcode 1, length 8, channel 2, sequence 4, log_time 8, pu
 _HEADER = np.dtype({"names": ["length", "channel", "sequence", "log_time", "publish_time"],
                     "formats": ["<u8", "<u2", "<u4", "<u8", "<u8"], "offsets": [1, 9, 11, 15, 23], "itemsize": MESSAGE_HEADER})
 _REC = struct.Struct("<BQ")
+#: What a chunk may declare as its uncompressed size, checked before anything is decompressed,
+#: so a small file cannot make the reader allocate or inflate gigabytes (a 132 KB zstd chunk
+#: can hold 4 GiB of zeros). Absolute: hri's chunks hold a second of data (about 110 KB for
+#: five sites) and other writers' defaults are 1-4 MiB, so 64 MiB is far above any real chunk.
+#: Ratio: hri's data compresses about 4:1, and a sensor stuck at zero about 50:1 (zstd's own
+#: limit is about 32000:1), so 1000:1 passes every real chunk while bounding what a file can
+#: expand to at 1000 times its size.
+MAX_CHUNK_BYTES = 64 << 20
+MAX_CHUNK_RATIO = 1000
 
 
 class Damaged(Exception):
@@ -157,16 +166,22 @@ def _decompress(body: memoryview) -> bytes:
         raise ValueError("chunk data runs past its record")
     if pos + 8 + n != len(body):  # a zeroed header (CRC 0 = unchecked) would read as an empty chunk
         raise ValueError("chunk data does not fill its record")
+    if usize > MAX_CHUNK_BYTES or usize > MAX_CHUNK_RATIO * max(n, 1):
+        raise ValueError(f"declares {usize} bytes uncompressed from {n}, more than a chunk may hold "
+                         f"({MAX_CHUNK_BYTES >> 20} MiB, {MAX_CHUNK_RATIO}:1)")
     if compression == "zstd":
+        declared = zstandard.frame_content_size(data)
+        if declared not in (-1, usize):  # else zstandard would allocate what the frame declares
+            raise ValueError(f"zstd frame declares {declared} bytes, the chunk {usize}")
         raw = _zstd().decompress(data, max_output_size=usize)
     elif compression == "lz4":
         import lz4.frame  # only files from other tools use it
 
-        raw = lz4.frame.decompress(bytes(data))
+        raw = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=usize + 1)
     elif compression == "":
         raw = bytes(data)
     else:
-        raise ValueError(f"unknown chunk compression {compression!r}")
+        raise ValueError(f"unknown chunk compression {compression[:40]!r}")
     if len(raw) != usize:
         raise ValueError("chunk size does not match its header")
     if crc and zlib.crc32(raw) != crc:
@@ -227,7 +242,8 @@ def _record(result: Scan, op: int, pos: int, body: memoryview) -> None:
             result.metadata.append((name, _map(body, p)[0]))
         elif op == OP_DATA_END:
             result.complete = True
-    except (ValueError, OverflowError, struct.error, UnicodeDecodeError, zstandard.ZstdError) as exc:
+    except (ValueError, OverflowError, struct.error, UnicodeDecodeError, zstandard.ZstdError, RuntimeError) as exc:
+        # RuntimeError: what lz4 raises for a damaged frame
         raise Damaged(pos, f"{'chunk' if op == OP_CHUNK else 'record'}: {exc}") from None
 
 

@@ -121,18 +121,33 @@ def encode_annotation(label: str, kind: str, repetition: int, start_ns: int, sto
     return bytes(buf + body)
 
 
+_TAIL = struct.Struct("<iiIiI")  # repetition, start, stop
+
+
 def decode_annotation(data: bytes) -> tuple[str, str, int, int, int]:
+    """(label, kind, repetition, start_ns, stop_ns); ``ValueError`` saying what is wrong with a malformed message."""
+    if data[:4] != CDR_LE:
+        raise ValueError("not little-endian CDR")
     pos = 4
 
-    def string() -> str:
+    def string(what: str) -> str:
         nonlocal pos
         pos += (-(pos - 4)) % 4
+        if pos + 4 > len(data):
+            raise ValueError(f"ends before its {what}")
         (n,) = struct.unpack_from("<I", data, pos)
-        value = data[pos + 4: pos + 4 + n - 1].decode()
+        if n < 1 or pos + 4 + n > len(data) or data[pos + 3 + n] != 0:
+            raise ValueError(f"its {what} runs past the message or lacks its closing NUL")
+        try:
+            value = data[pos + 4: pos + 3 + n].decode()
+        except UnicodeDecodeError:
+            raise ValueError(f"its {what} is not UTF-8 text") from None
         pos += 4 + n
         return value
 
-    label, kind = string(), string()
+    label, kind = string("label"), string("kind")
     pos += (-(pos - 4)) % 4
-    rep, s_sec, s_ns, e_sec, e_ns = struct.unpack_from("<iiIiI", data, pos)
+    if pos + _TAIL.size > len(data):
+        raise ValueError("ends before its repetition and times")
+    rep, s_sec, s_ns, e_sec, e_ns = _TAIL.unpack_from(data, pos)
     return label, kind, rep, s_sec * 1_000_000_000 + s_ns, e_sec * 1_000_000_000 + e_ns
