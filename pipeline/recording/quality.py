@@ -6,6 +6,7 @@ duplicate or backward times, missing columns: tables.py), so those findings come
 one-line error, the others (saturated, frozen, gaps) with an imported recording. Rules, with
 the layout's rate and period = 1 / rate:
 
+- ``converted``: a column of durations (Parquet timedelta), read as seconds.
 - ``nan``, ``inf``, ``text``: a cell that is NaN or empty, +-Inf, or not a number.
 - ``saturated``: an acc or gyr channel (SI, after scale and offset) at or beyond 16 g
   (156.9 m/s²) or 2000 °/s (34.91 rad/s), the largest full-scale ranges of MEMS IMUs; or
@@ -34,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from pipeline.layout import Layout
-from pipeline.recording.tables import numbers
+from pipeline.recording.tables import MAX_TIME_S, is_duration, numbers
 
 G = 9.80665
 #: Full-scale limits (SI): at or beyond the largest ranges, any sample is saturated; a
@@ -43,7 +44,7 @@ LIMITS = {"acc": (16 * G, 2 * G, "m/s²"), "gyr": (math.radians(2000), math.radi
 PINNED_ROWS, PINNED_S = 3, 0.04
 FROZEN_S = 1.0
 GAP_PERIODS = 3.0
-KINDS = ("missing-site", "missing-channel", "text", "nan", "inf", "saturated", "frozen",
+KINDS = ("converted", "missing-site", "missing-channel", "text", "nan", "inf", "saturated", "frozen",
          "out-of-order", "duplicate", "gap")
 _MAX_LISTED = 5  # lines per kind in a report
 
@@ -101,6 +102,8 @@ def check_table(df: Any, first: int, unit: str, layout: Layout) -> list[Finding]
         for kind, mask in (("text", text), ("nan", np.isnan(values) & ~text), ("inf", np.isinf(values))):
             out.extend(finding(kind, name, a, b) for a, b in _runs(mask))
 
+    out.extend(Finding("converted", str(name), detail=f"durations ({df[name].dtype}) read as seconds", unit=unit)
+               for name in df.columns if is_duration(df, name))
     cells("time", time, time_text)
     for site in layout.sites:
         present = [c for c in site.channels if c.name in df.columns]
@@ -147,7 +150,7 @@ def _saturated(si: np.ndarray, name: str, limits: tuple[float, float, str], rate
 
 
 def _times(time: np.ndarray, rate_hz: float, first: int, unit: str, finding, out: list) -> None:
-    rows = np.flatnonzero(np.isfinite(time))
+    rows = np.flatnonzero(np.abs(time) < MAX_TIME_S)  # finite, and a nanosecond stamp (else import refuses it)
     if len(rows) < 2:
         return
     stamp = np.round(time[rows] * 1e9).astype(np.int64)

@@ -4,6 +4,11 @@ Columns are named ``<site>.<quantity>.<axis>`` (DESIGN.md, table contract) and h
 layout's units: raw counts for a device with ``scale``/``offset``, SI otherwise. Import
 applies ``si = raw * scale + offset``; export inverts it, so import then export gives
 back the table. Annotation tables have ``start,stop,label[,kind,repetition]`` in seconds.
+
+Parquet columns are typed, and a type that is not a number is not guessed at: booleans
+and dates are refused (pandas would read them as 0/1 and as nanoseconds since 1970), and
+durations (timedelta) are read as seconds, which the import report says. Times must
+fit a nanosecond stamp: within about 292 years (9.2e9 s) of 1970.
 """
 
 from __future__ import annotations
@@ -13,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.errors import UserError
+from pipeline.errors import UserError, clip
 from pipeline.fileio import write_new
 from pipeline.frames import QUANTITY_AXES, Annotation, Batch, ImuBatch
 from pipeline.layout import SKIP, Layout
@@ -21,6 +26,7 @@ from pipeline.recording.reader import Recording
 from pipeline.rotations import euler_to_quat
 
 _MAX_LISTED = 5
+MAX_TIME_S = (2**63 - 1) / 1e9  # an int64 of nanoseconds: the year 2262
 
 
 def _pandas() -> Any:
@@ -55,7 +61,7 @@ def read_table(path: str | Path, layout: Layout | None = None) -> tuple[Any, int
     fmt = layout.table if layout is not None and suffix == ".csv" and layout.table.columns else None
     try:
         if suffix == ".parquet":
-            return pd.read_parquet(path), 0, "row"
+            return _typed(pd.read_parquet(path), path), 0, "row"
         df = pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True, header=None if fmt else "infer")
     except (ValueError, OSError) as exc:
         raise UserError(f"{path}: cannot read the table ({str(exc).splitlines()[0]})") from None
@@ -74,11 +80,31 @@ def read_table(path: str | Path, layout: Layout | None = None) -> tuple[Any, int
     return df, 1, "line"
 
 
+def _typed(df: Any, path: Path) -> Any:
+    """``df`` if none of its columns holds booleans or dates, which no channel or time is."""
+    pd = _pandas()
+    for name, dtype in df.dtypes.items():
+        if pd.api.types.is_bool_dtype(dtype):
+            raise UserError(f"{path}: column '{clip(str(name), 100)}' holds true/false values, not numbers; "
+                            "write the values the sensor measured (as numbers)")
+        if pd.api.types.is_datetime64_any_dtype(dtype):
+            raise UserError(f"{path}: column '{clip(str(name), 100)}' holds dates ({dtype}); hri reads time in seconds: "
+                            "write seconds since the first row, or since 1970 (e.g. time.astype('int64') / 1e9)")
+    return df
+
+
+def is_duration(df: Any, column: str) -> bool:
+    """Whether ``column`` holds durations (timedelta), which :func:`numbers` reads as seconds."""
+    return _pandas().api.types.is_timedelta64_dtype(df[column].dtype)
+
+
 def numbers(df: Any, column: str) -> tuple[np.ndarray, np.ndarray]:
     """A column as floats (NaN where a cell is empty or not a number) and where it held text
-    that is not a number (empty and "nan" cells are NaN, not text)."""
+    that is not a number (empty and "nan" cells are NaN, not text). Durations are seconds."""
     pd = _pandas()
     raw = df[column]
+    if is_duration(df, column):
+        return raw.dt.total_seconds().to_numpy(dtype=float), np.zeros(len(raw), bool)
     values = pd.to_numeric(raw, errors="coerce").to_numpy(dtype=float)
     textual = raw.dtype == object or pd.api.types.is_string_dtype(raw.dtype)  # pandas 3 reads dtype=str as "str"
     blank = raw.astype(str).str.strip().str.lower().isin(["nan", ""]).to_numpy() if textual else np.ones(len(values), bool)
@@ -92,6 +118,15 @@ def _numeric(df: Any, column: str, path: Path, first: int, unit: str) -> np.ndar
     if not np.isfinite(values).all():
         raise UserError(f"{path}: column '{column}' has NaN, Inf or empty cells at {unit} {_rows(~np.isfinite(values), first)}")
     return values
+
+
+def stamps_ns(seconds: np.ndarray, column: str, path: Path, first: int, unit: str) -> np.ndarray:
+    """Finite seconds as int64 nanoseconds; times beyond ``MAX_TIME_S`` would wrap, so they are refused."""
+    beyond = ~(np.abs(seconds) < MAX_TIME_S)
+    if beyond.any():
+        raise UserError(f"{path}: column '{column}' has times beyond ±{MAX_TIME_S:.3g} s (a nanosecond stamp ends in "
+                        f"2262) at {unit} {_rows(beyond, first)}; times are in seconds")
+    return np.round(seconds * 1e9).astype(np.int64)
 
 
 def import_table(path: str | Path, layout: Layout, table: tuple[Any, int, str] | None = None) -> Batch:
@@ -111,8 +146,7 @@ def import_table(path: str | Path, layout: Layout, table: tuple[Any, int, str] |
                         f" (its columns are {', '.join(sorted(wanted)[:4])}, ...)")
     if len(df) == 0:
         raise UserError(f"{path}: the table has no rows")
-    time = _numeric(df, "time", path, first, unit)
-    stamp = np.round(time * 1e9).astype(np.int64)
+    stamp = stamps_ns(_numeric(df, "time", path, first, unit), "time", path, first, unit)
     step = np.diff(stamp)  # in whole nanoseconds: times closer than that would be one stamp
     if (step == 0).any():
         raise UserError(f"{path}: duplicate times at {unit} {_rows(np.r_[False, step == 0], first)}")
@@ -147,7 +181,7 @@ def import_annotations(path: str | Path, start_ns: int, stop_ns: int) -> tuple[A
     stop = _numeric(df, "stop", path, first, unit)
     if (stop < start).any():
         raise UserError(f"{path}: stop before start at {unit} {_rows(stop < start, first)}")
-    s_ns, e_ns = np.round(start * 1e9).astype(np.int64), np.round(stop * 1e9).astype(np.int64)
+    s_ns, e_ns = (stamps_ns(v, c, path, first, unit) for v, c in ((start, "start"), (stop, "stop")))
     # Seconds in float64 carry ~0.1 µs at epoch scale: an annotation that starts on the first
     # frame may round a nanosecond before it. Outside means by more than a microsecond.
     slack = 1_000
