@@ -74,7 +74,11 @@ def builtin_names(folder: str) -> list[str]:
 def parse(text: str, source: str) -> Any:
     """The YAML document ``text``; any problem is one ``UserError`` naming ``source`` and the line."""
     try:
-        return yaml.load(text, Loader=StrictLoader)  # noqa: S506 - StrictLoader is a SafeLoader
+        loader = StrictLoader(text)  # what yaml.load does, with a loader that is a SafeLoader
+        try:
+            return loader.get_single_data()
+        finally:
+            loader.dispose()
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark else ""
@@ -86,7 +90,11 @@ def read_file(path: str | Path, what: str) -> tuple[Any, str]:
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{what} file not found: {path}")
-    return parse(path.read_text(), str(path)), str(path)
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not a YAML {what} (not UTF-8 text)") from None
+    return parse(text, str(path)), str(path)
 
 
 def load(spec: str | Path, folder: str, what: str) -> tuple[Any, str]:

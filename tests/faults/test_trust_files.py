@@ -246,6 +246,14 @@ def test_layout_yaml_is_refused_in_one_short_line(tmp_path, text, says):
     assert says in one_line(caught.value, path)  # at most about 200 characters of the input
 
 
+def test_a_layout_that_is_not_utf8_is_one_line(tmp_path):
+    path = tmp_path / "layout.yaml"
+    path.write_bytes(b"name: \xff\xfe\nrate_hz: 50\n")
+    with pytest.raises(UserError) as caught:
+        load_layout(path)
+    assert "not UTF-8" in one_line(caught.value, path)
+
+
 def test_well_formed_yaml_still_loads_the_same(tmp_path):
     """What the strict loader keeps: merge keys written inline, every built-in layout, and the parse result."""
     path = tmp_path / "layout.yaml"
@@ -275,6 +283,7 @@ def test_other_documents_range_check_their_numbers(tmp_path, name, text, says):
     ("[" * 100_000 + "]" * 100_000, "nested more than"),  # json.loads: RecursionError
     ('{"subject": ' + "1" * 5000 + "}", "not valid JSON"),  # json.loads: a bare ValueError
     (b"\xff\xfe{}", "not UTF-8"),
+    ('{"subject": "A", "w": 20, "subject": "B"}', "the key 'subject' is given twice"),
 ])
 def test_json_files_are_refused_in_one_line(tmp_path, text, says):
     path = tmp_path / "A.json"
