@@ -220,7 +220,7 @@ def test_a_time_a_recording_cannot_hold_is_one_line_and_leaves_nothing_so_a_reru
         code, out, err = invoke_hri("recordings", "import", "big.parquet", "big.parquet", "--layout", "technaid-5",
                                     "--subject", "S1", cwd=tmp_path)
         _clean(code, out, err)
-        assert code == 1 and "big.parquet: time outside 0 to 9.2e+09 s at row 49" in err, err
+        assert code == 1 and "big.parquet: column 'time' has times outside 0 to 9.22e+09 s" in err, err
         assert _tree(tmp_path) <= {Path("big.parquet"), Path("recordings"), Path("recordings/S1")}
 
 
