@@ -75,8 +75,8 @@ def run(bundle_path: Path, script: Script, seed: int) -> dict:
               "seen below S_p": 0}
     check = runtime.ssm.update
 
-    def seen(worker, joints, speed):
-        c = check(worker, joints, speed)
+    def seen(fixes, joints, speed, **kw):
+        c = check(fixes, joints, speed, **kw)
         counts["seen below S_p"] += speed > 0 and c.distance < c.protective and c.change != "trip"
         return c
 

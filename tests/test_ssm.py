@@ -179,11 +179,13 @@ def test_the_monitor_lets_a_worker_near_an_arm_at_rest_and_holds_it_there():
     assert monitor.update(at(0.3), UPRIGHT, 0.01).change == "trip"  # and moving there at all is a trip
 
 
-@pytest.mark.parametrize("fix", [None, (math.nan, 0.0)])
-def test_a_missing_or_nan_fix_trips_while_the_arm_moves(fix):
-    assert SpeedSeparation().update(fix, UPRIGHT, 0.0).change is None  # at rest: nothing to stop
-    check = SpeedSeparation().update(fix, UPRIGHT, 0.2)
-    assert (check.change, check.distance, check.limit) == ("trip", 0.0, 0.0)
+def test_no_fix_trips_while_the_arm_moves_and_a_nan_fix_trips_always():
+    assert SpeedSeparation().update([], UPRIGHT, 0.0).change is None  # at rest: nothing to stop
+    check = SpeedSeparation().update([], UPRIGHT, 0.2)
+    assert (check.change, check.distance, check.limit, check.fault) == ("trip", 0.0, 0.0, "no fix")
+    for speed in (0.0, 0.2):  # a failed positioning, even with the arm at rest
+        check = SpeedSeparation().update([(math.nan, 0.0)], UPRIGHT, speed)
+        assert (check.change, check.distance, check.limit, check.fault) == ("trip", 0.0, 0.0, "a fix not finite")
 
 
 @settings(steady, max_examples=25)

@@ -211,28 +211,31 @@ class Runtime:
             return  # no arm to keep the worker from (the dry robot)
         joints, arm, self._arm = state.joints, self._arm, (self.now, state.joints)
         speed = link_speed(arm[1], joints, self.now - arm[0]) if arm is not None and self.now > arm[0] else 0.0
-        check = self.ssm.update(self._worker(batch), joints, speed)
+        check = self.ssm.update(self._worker(batch), joints, speed, under_way=state.motion == "moving")
         self.robot.speed_limit = check.limit
         if check.change is not None:
             self._log("ssm", change=check.change, distance_m=round(check.distance, 3),
-                      protective_m=round(check.protective, 3), speed_m_s=round(speed, 3))
-        self._trip(check.change, "worker inside the protective separation distance")
+                      protective_m=round(check.protective, 3), speed_m_s=round(speed, 3),
+                      **({"fault": check.fault} if check.fault else {}))
+        fault = {"no fix": f" (no UWB fix for {self.config.uwb_timeout_s:g} s)", "": ""}.get(check.fault, f" ({check.fault})")
+        self._trip(check.change, "worker inside the protective separation distance", fault)
 
-    def _worker(self, batch: Batch) -> np.ndarray | None:
-        """Where the worker is for the monitor: the mean of every fix of the last ``uwb_window_s``;
-        None once the newest is older than ``uwb_timeout_s`` (no fix, no motion)."""
+    def _worker(self, batch: Batch) -> np.ndarray:
+        """The worker's fixes for the monitor, ``(n, 2)``: every fix that arrived in the last
+        ``uwb_window_s`` before the newest; none once the newest is older than ``uwb_timeout_s``
+        (no fix: the arm may not move, and a motion under way stops)."""
         if batch.uwb is not None and len(batch.uwb):
             self._fixes += [(self.now, np.asarray(p[:2], dtype=float)) for p in batch.uwb.pos]
         if not self._fixes or self.now - self._fixes[-1][0] > self.config.uwb_timeout_s:
-            return None
+            return np.empty((0, 2))
         window = self.config.ssm.uwb_window_s
         self._fixes = [f for f in self._fixes if self._fixes[-1][0] - f[0] <= window]
-        return np.mean([xy for _, xy in self._fixes], axis=0)
+        return np.array([xy for _, xy in self._fixes])
 
-    def _trip(self, change: str | None, reason: str) -> None:
+    def _trip(self, change: str | None, reason: str, detail: str = "") -> None:
         if change == "trip":
             self._reasons.add(reason)
-            self.prtm.safe_stop(reason, self.now)
+            self.prtm.safe_stop(reason + detail, self.now)
         elif change == "clear":
             self._reasons.discard(reason)
             self._clear(f"{reason}: cleared")

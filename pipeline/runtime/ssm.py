@@ -10,8 +10,8 @@ roughly hri sees them (the clause's S_p, with constant speeds over reaction and 
     S_s = v_r T_s / 2         the robot's stopping distance at constant deceleration a,
                               T_s = v_r / a, so S_s = v_r^2 / (2 a)
 
-The distance hri compares with S_p is the worker's UWB position to the surface of the
-arm's links (:func:`distance_to_arm`), and ``v_r`` is the fastest Cartesian speed of the
+The distance hri compares with S_p is from the worker's nearest UWB fix of the window to the
+surface of the arm's links (:func:`distance_to_arm`), and ``v_r`` is the fastest Cartesian speed of the
 arm's link ends (:func:`link_speed`): faster than the arm moves towards the worker, so the
 margin errs on the safe side. hri's monitor is an extra layer on top of the robot's own
 safety configuration (Sunrise safety, collision detection), which stays the primary one.
@@ -36,8 +36,9 @@ class SsmConfig:
 
     human_speed: float = 1.6  # v_h: ISO 13855's walking speed (it takes 2.0 within 0.5 m)
     uwb_latency_s: float = 0.10  # part of T_r: the age of a UWB fix when it reaches hri
-    # The worker's position is the mean of the fixes of this long (3 at 10 Hz): their noise
-    # shrinks by sqrt(3), and the mean's lag, half the window, is part of T_r.
+    # The monitor judges the nearest of the fixes of this long (3 at 10 Hz), so no near fix is
+    # averaged away. Half the window stays in T_r: it was the lag of the mean this replaced;
+    # the nearest fix of an approaching worker is their newest, so it is margin now.
     uwb_window_s: float = 0.3
     pass_s: float = 0.04  # part of T_r: one runtime pass (25 Hz sensor frames)
     stream_s: float = 0.02  # part of T_r: one setpoint of the streamed trajectory
@@ -51,8 +52,8 @@ class SsmConfig:
     robot_uncertainty: float = 0.02  # Z_r: the robot's position error (joint readings, model)
     link_radius: float = 0.08  # the arm's links as capsules of this radius (m)
     hysteresis: float = 0.10  # a trip clears only this far beyond S_p(0) (m)
-    # The speed limit keeps this much more distance than S_p: what the mean fix may move from one
-    # fix to the next beyond the worker's own walking (its noise), so noise alone does not trip.
+    # The speed limit keeps this much more distance than S_p: what the nearest fix may move from
+    # one fix to the next beyond the worker's own walking (its noise), so noise alone does not trip.
     jitter: float = 0.05
 
     def __post_init__(self) -> None:
@@ -105,7 +106,8 @@ def allowed_speed(distance: float, config: SsmConfig, ahead_s: float = 0.0) -> f
 
 def distance_to_arm(worker_xy: tuple[float, float] | np.ndarray, joints: tuple[float, ...] | np.ndarray,
                     config: SsmConfig) -> float:
-    """The worker's horizontal distance to the arm's surface (m, <= 0 inside); 0.0 for non-finite input.
+    """The worker's horizontal distance to the arm's surface (m, <= 0 inside); 0.0 for non-finite input
+    or a result that overflows (a fix too far to compute is no fix, never a worker far away).
 
     The tag gives no height, so the worker is a vertical line at ``worker_xy`` (taken as
     unbounded, which can only make the distance smaller); the arm is capsules of radius
@@ -122,9 +124,11 @@ def distance_to_arm(worker_xy: tuple[float, float] | np.ndarray, joints: tuple[f
     ends = kinematics.points(q)[:, :2]
     start, span = ends[:-1], np.diff(ends, axis=0)
     length2 = np.einsum("ij,ij->i", span, span)
-    along = np.einsum("ij,ij->i", xy - start, span) / np.where(length2 > 0, length2, 1.0)
-    nearest = start + np.clip(along, 0.0, 1.0)[:, None] * span
-    return float(np.min(np.linalg.norm(xy - nearest, axis=1))) - config.link_radius
+    with np.errstate(over="ignore", invalid="ignore"):
+        along = np.einsum("ij,ij->i", xy - start, span) / np.where(length2 > 0, length2, 1.0)
+        nearest = start + np.clip(along, 0.0, 1.0)[:, None] * span
+        distance = float(np.min(np.linalg.norm(xy - nearest, axis=1))) - config.link_radius
+    return distance if math.isfinite(distance) else 0.0
 
 
 def link_speed(joints_before: tuple[float, ...] | np.ndarray, joints_after: tuple[float, ...] | np.ndarray,
@@ -149,38 +153,51 @@ class Check:
     protective: float
     limit: float
     change: str | None  # "trip", "clear" or None
+    fault: str = ""  # why the fixes gave no distance: "no fix", "a fix not finite" ("" when they did)
 
 
 class SpeedSeparation:
     """The monitor: per pass, the worker's distance to the arm against S_p, and the speed limit.
 
-    It trips when the distance is below S_p(robot_speed) while the arm moves; an arm at rest
+    It judges the *nearest* of the worker's fixes of the window (``uwb_window_s``), every fix
+    counting, so one near fix is never averaged away by later or farther ones: a worker who
+    comes close is close until the window has passed, and the monitor errs towards them.
+
+    It trips when that distance is below S_p(robot_speed) while the arm moves; an arm at rest
     with the worker inside S_p(0) gets a limit of 0, so a motion under way waits there, held,
-    until the worker is clear. It clears only once the distance is beyond S_p(0) + hysteresis,
-    so a worker standing at the edge does not toggle it. While tripped the limit is 0. No fix,
-    or a non-finite one, is distance 0.
+    until the worker is clear. It also trips on no fix while a motion is under way or the arm
+    moves (the runtime passes none once the newest is ``uwb_timeout_s`` old), and on a fix
+    that is not finite in any case: a positioning that has failed is never a worker far away
+    (nor is a fix too far to compute, which :func:`distance_to_arm` takes as 0). It clears only once every fix of the window is finite and
+    beyond S_p(0) + hysteresis, so a worker standing at the edge does not toggle it. While
+    tripped the limit is 0.
     """
 
     def __init__(self, config: SsmConfig | None = None) -> None:
         self.config = config or SsmConfig()
         self.tripped = False
 
-    def update(self, worker_xy: tuple[float, float] | np.ndarray | None, joints: tuple[float, ...] | np.ndarray,
-               robot_speed: float) -> Check:
-        """Check the worker at ``worker_xy`` (None: no fix) against the arm at ``joints`` (rad).
+    def update(self, fixes: np.ndarray | list, joints: tuple[float, ...] | np.ndarray, robot_speed: float,
+               under_way: bool = False) -> Check:
+        """Check the worker's fixes ``(n, 2)`` (x, y; none: no fix) against the arm at ``joints`` (rad).
 
         ``robot_speed`` is the arm's speed now (m/s, :func:`link_speed` of its joints over the
-        last pass; NaN counts as moving). The limit is the speed the next setpoints may have so
-        the next pass still passes with ``jitter`` to spare.
+        last pass; NaN counts as moving); ``under_way``: the robot is on a motion (held or not).
+        The limit is the speed the next setpoints may have so the next pass still passes with
+        ``jitter`` to spare.
         """
         cfg = self.config
-        distance = 0.0 if worker_xy is None else distance_to_arm(worker_xy, joints, cfg)
+        xy = np.asarray(fixes, dtype=float).reshape(-1, 2)
+        distances = [distance_to_arm(p, joints, cfg) for p in xy]
+        broken = not np.isfinite(xy).all()
+        fault = "a fix not finite" if broken else "" if distances else "no fix"
+        distance = 0.0 if fault else min(distances)
         protective = protective_distance(robot_speed, cfg)
         moving = not robot_speed <= 0  # a NaN speed counts as moving
         change = None
-        if not self.tripped and moving and distance < protective - _ROUNDING_M:
+        if not self.tripped and (broken or (fault and (moving or under_way)) or (moving and distance < protective - _ROUNDING_M)):
             self.tripped, change = True, "trip"
-        elif self.tripped and distance > cfg.standstill + cfg.hysteresis:
+        elif self.tripped and not fault and distance > cfg.standstill + cfg.hysteresis:
             self.tripped, change = False, "clear"
         limit = 0.0 if self.tripped else allowed_speed(distance - cfg.jitter, cfg, ahead_s=cfg.pass_s)
-        return Check(distance, protective, limit, change)
+        return Check(distance, protective, limit, change, fault)
