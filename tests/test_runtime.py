@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pipeline.errors import UserError
+from pipeline.frames import ImuBatch
 from pipeline.runtime import load_bundle
 from pipeline.runtime.deploy import DeployConfig, Runtime
 from pipeline.runtime.link import MAX_LINE, GestureClient, PrtmServer
@@ -253,10 +254,13 @@ def test_a_network_bind_needs_a_token():
 # -- safety ---------------------------------------------------------------------------------
 
 def test_the_watchdog_trips_on_silence():
+    def frames(*stamps):
+        return (ImuBatch("torso", np.array(stamps), np.array(stamps)),)
+
     w = FrameWatchdog(0.2)
-    assert w.frames([0, 40_000_000], 0.0) is None and w.check(0.15) is None and w.check(0.25) == "trip"
-    assert w.frames([80_000_000], 0.3) == "clear"
-    assert w.frames([400_000_000], 0.31) == "trip"  # 320 ms between device stamps
+    assert w.frames(frames(0, 40_000_000), 0.0) is None and w.check(0.15) is None and w.check(0.25) == "trip"
+    assert w.frames(frames(80_000_000), 0.3) == "clear"
+    assert w.frames(frames(400_000_000), 0.31) == "trip"  # 320 ms between device stamps
 
 
 # -- scenarios end to end -------------------------------------------------------------------
@@ -289,11 +293,10 @@ def test_a_scripted_worker_gets_the_screwdriver_from_the_simulated_iiwa(deploy_w
 
 
 def test_a_simulated_session_gives_the_same_transcript_every_time(deploy_workspace):
-    """The runtime's clock is the sensor's: every transcript field, ``t`` included, is device time or
-    content (the wall-clock timings are in ``Stats``, not the transcript). The frame watchdog's
-    wall-clock check is switched off, as the README excepts it: a 200 ms stall of a loaded machine
-    on a pass without frames would trip it."""
-    config = DeployConfig(max_s=150, frame_timeout_s=float("inf"))
+    """The runtime's clock is the simulator's virtual host clock: every transcript field, ``t``
+    included, is simulated time or content (the wall-clock timings are in ``Stats``, not the
+    transcript), and the frame watchdog runs on that clock too, so a loaded machine cannot trip it."""
+    config = DeployConfig(max_s=150)
     first, second = (run_scenario(deploy_workspace, "bring-tool.yaml", open_robot("dry"), config)[2] for _ in range(2))
     assert {"gesture", "transition", "say", "robot"} <= {e["type"] for e in first}
     assert first == second

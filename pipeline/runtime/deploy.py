@@ -2,10 +2,20 @@
 
 One thread runs the loop, a sensor frame period (40 ms at 25 Hz) per pass: read frames, check
 safety, recognise, send gestures to the PRTM over its socket, run the PRTM's timers, update
-the robot, then carry out the PRTM's effects. The runtime clock is the sensor's (seconds
-since the first frame), so a simulated session runs as fast as the machine allows and gives
-the same transcript every time. Every recognised gesture, PRTM transition, spoken line and
-robot command goes to the transcript (JSON lines) and, with a writer, into the MCAP.
+the robot, then carry out the PRTM's effects. Every recognised gesture, PRTM transition, spoken
+line and robot command goes to the transcript (JSON lines) and, with a writer, into the MCAP.
+
+The clock, one rule: the runtime clock ``now`` is the source's host clock,
+``Source.monotonic_ns()``, in seconds since the first pass. A live source gives the host's
+``time.monotonic_ns()``, so the PRTM's dwell and validation timers, the frame watchdog, the
+UWB timeout and the robot's updates measure real time whatever the hub's clock does; the
+simulator and a replay give their own virtual clock (the time read up to; real time when
+paced), so a simulated session runs as fast as the machine allows and gives the same
+transcript every time. Device stamps only date the frames: the recognizer's durations are the
+signal's own. A jump of the hub's clock (its newest stamp advancing more or less than the host
+clock did between two passes, beyond ``clock_tolerance_s``) is logged (``clock``), is a safe
+stop until the next pass that keeps time, drops that pass's frames, and moves later stamps
+back onto the timeline by the jump (``t0_ns`` is the device stamp at ``now`` = 0).
 ``pipeline.runtime.launch`` assembles a :class:`Runtime` from the command's options.
 """
 
@@ -14,7 +24,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, TextIO
 
 import numpy as np
@@ -25,7 +35,7 @@ from pipeline.runtime.link import GestureClient, PrtmServer
 from pipeline.runtime.prtm import Prtm
 from pipeline.runtime.recognizer import Gesture, Recognizer, RecognizerConfig
 from pipeline.runtime.robots.base import Robot, RobotError, RobotState
-from pipeline.runtime.safety import FrameWatchdog
+from pipeline.runtime.safety import DeviceClock, FrameWatchdog, newest_stamp
 from pipeline.runtime.ssm import SpeedSeparation, SsmConfig, link_speed
 from pipeline.runtime.script import ScriptRunner, event_text
 from pipeline.runtime.tasks import Mapping, Tasks
@@ -39,6 +49,7 @@ class DeployConfig:
     ssm: SsmConfig = SsmConfig()  # speed and separation monitoring (ISO/TS 15066)
     uwb_timeout_s: float = 0.5  # a fix older than this is no fix: the arm may not move
     frame_timeout_s: float = 0.2
+    clock_tolerance_s: float = 0.5  # device against host progress between passes: more is a jump of the hub's clock
     frame_s: float = 0.04
     max_s: float | None = None  # stop after this much runtime (None: until the script ends or Ctrl-C)
     linger_s: float = 1.0  # after the script's last step
@@ -92,6 +103,9 @@ class Runtime:
         self._fixes: list[tuple[float, np.ndarray]] = []  # the UWB fixes of the monitor's window: runtime time, x y
         self._arm: tuple[float, tuple[float, ...]] | None = None  # the arm's joints at the last pass
         self.watchdog = FrameWatchdog(config.frame_timeout_s)
+        self.clock = DeviceClock(config.clock_tolerance_s)
+        self._host0_ns: int | None = None  # the host clock at the first pass: now = 0
+        self._rebase_ns = 0  # added to the hub's stamps: the jumps of its clock undone
         self.stats = Stats()
         self.server: PrtmServer | None = None
         self.client: GestureClient | None = None
@@ -153,13 +167,15 @@ class Runtime:
     def step(self, batch: Batch) -> None:
         wall = time.perf_counter()
         self._wall_batch = wall
+        host_ns = self.source.monotonic_ns()
+        self._host0_ns = host_ns if self._host0_ns is None else self._host0_ns
+        self.now = (host_ns - self._host0_ns) / 1e9
+        batch = self._safety(batch, host_ns)
         stamps = np.unique(np.concatenate([b.stamp_ns for b in batch.imu])).tolist() if batch.imu else []
         if stamps:
-            self.t0_ns = stamps[0] if self.t0_ns is None else self.t0_ns
-            self.now = (stamps[-1] - self.t0_ns) / 1e9
+            self.t0_ns = newest_stamp(batch.imu) - round(self.now * 1e9)
         if self.writer is not None:
             self.writer.write(batch)
-        self._safety(stamps, wall)
         accepts = set(self.server.accepts)
         for g in self.recognizer.push(batch):
             self.stats.gestures += 1
@@ -199,9 +215,25 @@ class Runtime:
             self._log("robot", command="reconnect")
             self._clear("robot link back")
 
-    def _safety(self, stamps: list[int], wall: float) -> None:
-        """The frame watchdog: a trip is a safe stop, a clear may end it."""
-        self._trip(self.watchdog.frames(stamps, wall) if stamps else self.watchdog.check(wall), "sensor frames stopped")
+    def _safety(self, batch: Batch, host_ns: int) -> Batch:
+        """The hub's clock, then the frame watchdog, on the device stamps as they came: a trip is a
+        safe stop, a clear may end it. The batch to go on with, on the runtime's timeline (see
+        the module docstring; UWB fixes come on the tag's own clock and are left alone)."""
+        newest = newest_stamp(batch.imu)
+        jumped = False
+        if newest is not None:
+            change = self.clock.frames(newest, host_ns)
+            jumped = self.clock.tripped  # this pass's frames jumped
+            if jumped:
+                self._log("clock", jump_s=round(self.clock.jump_ns / 1e9, 3), tolerance_s=self.config.clock_tolerance_s)
+                self._rebase_ns -= self.clock.jump_ns
+            self._trip(change, "sensor clock jumped")
+        self._trip(self.watchdog.frames(batch.imu, host_ns / 1e9), "sensor frames stopped")
+        if jumped:
+            return replace(batch, imu=())  # frames of two time bases
+        if not self._rebase_ns:
+            return batch
+        return replace(batch, imu=tuple(replace(b, stamp_ns=b.stamp_ns + self._rebase_ns) for b in batch.imu))
 
     def _separation(self, batch: Batch) -> None:
         """Speed and separation monitoring, right after the robot's update (its joints are this

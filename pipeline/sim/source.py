@@ -79,6 +79,10 @@ class SimSource:
             return self.start_ns + time.monotonic_ns() - self._wall0
         return self._clock_ns
 
+    def monotonic_ns(self) -> int:
+        """The simulated clock is the host's too: virtual, or the monotonic clock when ``realtime``."""
+        return self.now_ns()
+
     def _check(self) -> None:
         if self._wall0 is None or self._closed:
             raise UserError(f"{self.name}: connect() the source first" if self._wall0 is None else f"{self.name}: the source is closed")

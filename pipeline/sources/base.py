@@ -12,6 +12,9 @@ A recorder drives a source like this::
 
 ``now_ns`` is the source's clock (host clock for live devices, simulated clock for the
 simulator, recorded clock for a replay), so annotations and frames share one time base.
+``monotonic_ns`` is the clock the live runtime's timers run on (``pipeline.runtime.deploy``):
+the host's monotonic clock for live devices, never their own; the simulator's and a replay's
+virtual clock for those, so a simulated session stays deterministic.
 """
 
 from __future__ import annotations
@@ -35,6 +38,9 @@ class Source(Protocol):
 
     def now_ns(self) -> int:
         """The source's current time in ns since the epoch."""
+
+    def monotonic_ns(self) -> int:
+        """The host's monotonic clock (ns, any origin), or the simulated one: what real time is here."""
 
     def cue(self, step: Step) -> None:
         """The protocol prompts ``step`` now. Live sources ignore it; the simulator performs it."""

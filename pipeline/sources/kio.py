@@ -415,6 +415,9 @@ class WithUwb:
     def now_ns(self) -> int:
         return self.imu_source.now_ns()
 
+    def monotonic_ns(self) -> int:
+        return self.imu_source.monotonic_ns()
+
     def cue(self, step: Step) -> None:
         self.imu_source.cue(step)
 

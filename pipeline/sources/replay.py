@@ -50,6 +50,10 @@ class ReplaySource:
     def now_ns(self) -> int:
         return self._now
 
+    def monotonic_ns(self) -> int:
+        """The recorded clock stands in for the host's (read up to; paced onto it when ``realtime``)."""
+        return self._now
+
     def cue(self, step: Step) -> None:
         """A replay cannot act on a prompt."""
 

@@ -54,6 +54,8 @@ from pipeline.rotations import euler_to_quat
 
 #: Quantities a Tech-MCS site can deliver (orientation as quat: ImuBatch has no Euler field).
 SUPPORTED = ("quat", "acc", "gyr", "mag")
+#: A frame stamped after its arrival is read this long after it at the latest (ns): the frame watchdog's 200 ms.
+AHEAD_NS = 200_000_000
 
 
 @dataclass(frozen=True)
@@ -201,23 +203,35 @@ class TechMcsSource:
     def now_ns(self) -> int:
         return time.time_ns()
 
+    def monotonic_ns(self) -> int:
+        """The host's monotonic clock: the hub's may jump, the wall clock may be set."""
+        return time.monotonic_ns()
+
     def cue(self, step: Step) -> None:
         """A person performs the step; the hub need not know."""
 
     def read(self, until_ns: int | None = None) -> Batch:
-        """Frames polled so far and stamped up to ``until_ns``; waits at most ``poll_s`` for one."""
+        """Frames polled so far and stamped up to ``until_ns``; waits at most ``poll_s`` for one.
+        A frame stamped later than it arrived (the hub's clock ran ahead or jumped forward) is
+        held for its stamp no more than ``AHEAD_NS`` past its arrival: the runtime is to see a
+        jump at once, not the jump's length later."""
         deadline = time.monotonic() + self.poll_s
         while True:
             self._poll()
-            if any(until_ns is None or s[0] <= until_ns for s in self._pending) or time.monotonic() >= deadline:
+            if any(until_ns is None or self._due(s) <= until_ns for s in self._pending) or time.monotonic() >= deadline:
                 break
             time.sleep(0.002)
         if until_ns is None:
             ready, self._pending = self._pending, []
         else:
-            ready = [s for s in self._pending if s[0] <= until_ns]
-            self._pending = [s for s in self._pending if s[0] > until_ns]
+            ready = [s for s in self._pending if self._due(s) <= until_ns]
+            self._pending = [s for s in self._pending if self._due(s) > until_ns]
         return Batch(imu=self._batches(ready))
+
+    @staticmethod
+    def _due(sample: tuple[int, int, int, TechMcsReading]) -> int:
+        """When a polled sample may be read: at its stamp, or ``AHEAD_NS`` after its arrival if sooner."""
+        return min(sample[0], sample[1] + AHEAD_NS)
 
     def close(self) -> None:
         """Stop and release the hub; safe twice. Reports the first driver failure."""

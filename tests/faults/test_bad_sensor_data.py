@@ -390,6 +390,10 @@ class StallingSource:
     def now_ns(self) -> int:
         return self.inner.now_ns()
 
+    def monotonic_ns(self) -> int:
+        """The host's clock: the real one when ``realtime``, else the simulator's."""
+        return time.monotonic_ns() if self.realtime else self.inner.monotonic_ns()
+
     def read(self, until_ns: int) -> Batch:
         batch = self.inner.read(until_ns)
         if not self.silent:
@@ -421,9 +425,9 @@ def test_the_robot_stops_when_frames_stop_and_nothing_moves_after(bundle, realti
             step()
         runtime.prtm.command("initialize", runtime.now)  # as the gestures would: initialize, validate
         runtime.prtm.command("validation", runtime.now)
+        last_frames = time.perf_counter()  # the last frames arrive in this pass, after this
         step()
         assert runtime.prtm.state == "moving" and robot.state().motion == "moving"
-        last_frames = time.perf_counter()
         source.silent = True
         step()
         if time.perf_counter() - last_frames < 0.15:
