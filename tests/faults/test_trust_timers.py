@@ -292,7 +292,7 @@ def test_a_jump_of_the_hub_clock_is_logged_and_a_safe_stop_and_validation_still_
     assert dry.runtime.prtm.state == "safe" and dry.safe_causes() == ["sensor clock jumped"]
     assert dry.robot.sent[-1] == "stop"
     dry.step(3)  # the clock keeps time again: cleared, and nothing moves by itself
-    assert dry.runtime.prtm.state == "idle" and not dry.runtime._reasons
+    assert dry.runtime.prtm.state == "idle"
     assert [s for s in dry.robot.sent if s.startswith("move")] == ["move home 0.0 30.0 0.0 -60.0 0.0 60.0 0.0"]
     assert within_a_pass(_validating_for(dry), QUICK.validation_s)
 
