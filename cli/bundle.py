@@ -21,6 +21,7 @@ def export_cmd(
                                        "bumped: patch if labels, inputs, layout and features are unchanged, else minor)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds to ship "
                                             "(default: the calibration the datasets were segmented with, else params.yaml's dataset.calibration)."),
+    sign: Path | None = typer.Option(None, "--sign", help="Sign the bundle with this Ed25519 private key (PEM; hri bundle keygen makes one)."),
 ) -> None:
     """Write artifacts/bundles/hri-<version>.onnx: the heads (SG and DG, or the one kind the
     datasets hold) in one ONNX graph, with its manifest.
@@ -29,18 +30,21 @@ def export_cmd(
     (metadata_props["hri.manifest"]) holds the labels, layout, feature spec, segmentation
     defaults, training subjects and dataset hashes, evaluation metrics, versions, reference
     outputs and a content hash. Export fails if ONNX Runtime and torch / scikit-learn
-    disagree on a held-out sample by more than 1e-5 or in any decision.
+    disagree on a held-out sample by more than 1e-5 or in any decision. With --sign the
+    bundle carries an Ed25519 signature, which hri deploy --robot kst://… requires.
 
-    Example: hri export --model mlp --version 1.0.0
+    Example: hri export --model mlp --version 1.0.0 --sign keys/lab.key
     """
     from pipeline.artifacts import dataset_calibration_path, dataset_path, workspace_datasets
     from pipeline.bundle import export
+    from pipeline.bundle.signing import key_id, load_private
     from pipeline.fileio import sha256_file
     from pipeline.models import store
     from pipeline.segmentation.store import load_calibration
     from pipeline.training import STORABLE
 
     ws = workspace()
+    key = load_private(sign) if sign else None
     model = params().pick(model, "export.model")
     if model not in STORABLE:
         raise UserError(f"--model must be one of {', '.join(STORABLE)}, got {model!r}")
@@ -59,13 +63,14 @@ def export_cmd(
     metrics_path = ws.artifacts / "reports" / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.is_file() else None
     info = export.manifest_info(found, record, cal, sha256_file(calibration) if calibration else None, metrics, model, notes)
-    path, manifest = export.write(ws.artifacts / "bundles", {k: heads[(k, model)] for k in found}, held_out, info, version)
+    path, manifest = export.write(ws.artifacts / "bundles", {k: heads[(k, model)] for k in found}, held_out, info, version, key)
     for kind, p in manifest["parity"].items():
         console.print(f"{kind.upper()} {model}: ONNX Runtime = {'scikit-learn' if model == 'svm' else 'torch'} on "
                       f"{p['samples']} held-out samples (max |Δp| {p['max_abs_diff']:.1e}, same decisions)")
     if cal is None:
         console.print("no calibration shipped: hri deploy will need --calibration")
-    console.print(f"bundle {manifest['version']}, {path.stat().st_size / 1024:.0f} KiB, sha256 {manifest['content_sha256'][:16]}…")
+    console.print(f"bundle {manifest['version']}, {path.stat().st_size / 1024:.0f} KiB, sha256 {manifest['content_sha256'][:16]}…, "
+                  + (f"signed by key {key_id(key.public_key())}" if key else "unsigned"))
     print(path)
 
 
@@ -96,7 +101,7 @@ def inspect_cmd(
     table.add_row("features", f"SG {'+'.join(spec.get('sg', []))}; DG {spec.get('dg')} resampled to eta' = {spec.get('eta')} frames")
     seg = m.get("segmentation", {})
     table.add_row("segmentation", f"w {seg.get('w')}, k_s {seg.get('k_s')}, thresholds "
-                  + (f"of {seg['calibration']} ({len(seg['thresholds'])} features)" if seg.get("thresholds") else "none (deploy needs --calibration)"))
+                  + (f"of {seg.get('calibration')} ({len(seg['thresholds'])} features)" if seg.get("thresholds") else "none (deploy needs --calibration)"))
     tr = m.get("training", {})
     table.add_row("training", f"subjects {','.join(tr.get('subjects', []))}; datasets "
                   + ", ".join(f"{k} {v[:12]}…" for k, v in tr.get("datasets", {}).items()))
@@ -109,16 +114,42 @@ def inspect_cmd(
 
 
 @app.command("verify")
-def verify_cmd(path: Path = typer.Argument(..., help="A bundle file (hri-<version>.onnx).")) -> None:
-    """Check a bundle before use: content hash, format version, reference outputs reproduced.
+def verify_cmd(
+    path: Path = typer.Argument(..., help="A bundle file (hri-<version>.onnx)."),
+    trust: list[Path] = typer.Option([], "--trust", help="A trusted public key (PEM; repeatable; default: the workspace's trust/*.pub)."),
+) -> None:
+    """Check a bundle before use: format version, manifest, content hash, signature, reference
+    outputs and their labels reproduced; say whether it is signed, by which key, and whether
+    that key is trusted.
 
-    Exit code 0 when all hold; otherwise one line saying which failed, and exit code 1.
+    Exit code 0 when all hold (signed or not); otherwise one line saying which failed, and exit code 1.
 
-    Example: hri bundle verify artifacts/bundles/hri-1.0.0.onnx
+    Example: hri bundle verify artifacts/bundles/hri-1.0.0.onnx --trust trust/lab.pub
     """
     from pipeline.bundle.load import load
+    from pipeline.bundle.signing import describe, trusted_keys
 
     bundle = load(path)
     diffs = bundle.verify()
+    state = describe(bundle.signer, trusted_keys(trust, workspace().trust))
     console.print(f"{path}: ok (hri bundle {bundle.version}, format {bundle.manifest['format_version']}, content hash matches, "
-                  "reference outputs reproduced: " + ", ".join(f"{k.upper()} max |Δp| {v:.1e}" for k, v in diffs.items()) + ")")
+                  "reference outputs reproduced: " + ", ".join(f"{k.upper()} max |Δp| {v:.1e}" for k, v in diffs.items())
+                  + f"); {state}", highlight=False, markup=False)
+
+
+@app.command("keygen")
+def keygen_cmd(
+    folder: Path = typer.Argument(..., help="Where to write the key pair."),
+    name: str = typer.Option("hri-signing", "--name", help="File name stem: <name>.key (private) and <name>.pub."),
+) -> None:
+    """Make an Ed25519 key pair for signing bundles: FOLDER/<name>.key (PEM PKCS#8, mode 0600;
+    keep it off the cell PC) and FOLDER/<name>.pub (PEM; copy it into the cell's
+    <workspace>/trust/ or name it with --trust).
+
+    Example: hri bundle keygen keys --name lab
+    """
+    from pipeline.bundle.signing import key_id, keygen, load_public
+
+    private, public = keygen(folder, name)
+    console.print(f"key {key_id(load_public(public))}: private {private} (mode 0600), public {public}", highlight=False, markup=False)
+    print(public)

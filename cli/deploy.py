@@ -8,7 +8,7 @@ from typing import Any
 
 import typer
 
-from cli.common import console, workspace
+from cli.common import console, err_console, workspace
 
 _SHOWN = {"say": ("say", "cyan"), "transition": ("prtm", "magenta"), "robot": ("robot", "green"), "gesture": ("gesture", "yellow")}
 
@@ -27,6 +27,10 @@ def _line(entry: dict[str, Any]) -> str | None:
         what = f"{entry['gesture']} {100 * entry['confidence']:.0f} %" + ("" if entry["sent"] else " (not expected now)")
     name, colour = _SHOWN[kind]
     return f"{entry['t']:7.2f} s  [{colour}]{name:<8}[/] {what}"
+
+
+def _warn(text: str) -> None:
+    err_console.print(f"hri: warning: {text}", highlight=False, markup=False)
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -69,11 +73,15 @@ def deploy_cmd(
     duration: float | None = typer.Option(None, "--duration", min=0.0, help="Stop after this many seconds of runtime."),
     zone: float = typer.Option(1.0, "--zone", help="Interaction zone radius around the robot base, m (inf: no gate)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the simulated worker."),
+    trust: list[Path] = typer.Option([], "--trust", help="A trusted public key (PEM; repeatable), besides the workspace's trust/*.pub."),
+    allow_unsigned: bool = typer.Option(False, "--allow-unsigned", help="Let a real robot run a bundle that is unsigned or signed by an untrusted key."),
 ) -> None:
     """Run a bundle live: recognise gestures, drive the PRTM, the robot, speech and the screen.
 
     With no hardware everything is simulated: the worker, the IMUs and UWB, and a pybullet
-    iiwa. Ctrl-C stops the robot and ends the run. The transcript logs every recognised
+    iiwa. Ctrl-C stops the robot and ends the run. A real robot (kst://) runs only a bundle
+    signed by a trusted key (--trust, or <workspace>/trust/*.pub) unless --allow-unsigned;
+    sim and dry run an unsigned one with a warning. The transcript logs every recognised
     gesture, PRTM transition, spoken line and robot command; the summary gives latencies.
 
     Example: hri deploy --script scenarios/bring-tool.yaml --snapshot artifacts/deploy/iiwa.png
@@ -82,8 +90,8 @@ def deploy_cmd(
     from pipeline.runtime.launch import DeployOptions, deploy
 
     options = DeployOptions(bundle, source, driver, uwb, subject, robot, tasks, gestures, calibration, script, sequence, speech,
-                            screen, screen_port, record, log, snapshot, realtime, duration, zone, seed)
-    result = deploy(workspace(), options, on_log=_show, on_ready=_ready)
+                            screen, screen_port, record, log, snapshot, realtime, duration, zone, seed, tuple(trust), allow_unsigned)
+    result = deploy(workspace(), options, on_log=_show, on_ready=_ready, on_warning=_warn)
     if result.interrupted:
         console.print("interrupted: robot stopped")
     summary = result.summary

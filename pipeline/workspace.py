@@ -42,6 +42,11 @@ class Workspace:
     def artifacts(self) -> Path:
         return self.root / "artifacts"
 
+    @property
+    def trust(self) -> Path:
+        """The public keys (``*.pub``) whose signed bundles ``hri deploy`` runs on a real robot."""
+        return self.root / "trust"
+
     def new_recording(self, subject: str) -> Path:
         """``recordings/<subject>/<UTC timestamp>.mcap``, unique to the second."""
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")

@@ -324,7 +324,8 @@ def test_deploy_command_writes_transcript_recording_and_refuses_bad_input(deploy
     rec = read_recording(recorded)
     kinds = {a.kind for a in rec.annotations}
     assert {"live-gesture", "live-transition", "live-robot"} <= kinds and len(rec.imu["torso"]) > 1000
-    for args, needle in [(("--robot", "kst://127.0.0.1:1"), "unreachable"), (("--robot", "teleport"), "unknown robot"),
+    for args, needle in [(("--robot", "kst://127.0.0.1:1", "--allow-unsigned"), "unreachable"),  # the bundle is unsigned
+                         (("--robot", "teleport", "--allow-unsigned"), "unknown robot"),  # not sim or dry: treated as real
                          (("--gestures", tmp_path / "none.yaml"), "not found"),
                          (("--source", f"replay:{tmp_path / 'missing.mcap'}"), "missing.mcap"),
                          (("--source", f"replay:{partial_file.path}"), "trained on layout 'technaid-5'")]:

@@ -92,9 +92,12 @@ def combine(graphs: Mapping[str, onnx.ModelProto]) -> onnx.ModelProto:
     return model
 
 
-def _references(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Indices of the first ``REFERENCES_PER_CLASS`` samples of each class."""
-    return np.sort(np.concatenate([np.flatnonzero(y == c)[:REFERENCES_PER_CLASS] for c in np.unique(y)]))
+def _references(y: np.ndarray, decided: np.ndarray) -> np.ndarray:
+    """Indices of ``REFERENCES_PER_CLASS`` samples of each class, those the head decides right
+    first: then every label the head decides is some reference's, and a renamed label shows."""
+    picks = [np.concatenate([np.flatnonzero((y == c) & (decided == c)), np.flatnonzero((y == c) & (decided != c))])[:REFERENCES_PER_CLASS]
+             for c in np.unique(y)]
+    return np.sort(np.concatenate(picks))
 
 
 def _head_info(kind: str, head: Head) -> dict[str, Any]:
@@ -104,8 +107,8 @@ def _head_info(kind: str, head: Head) -> dict[str, Any]:
 
 
 def build(heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np.ndarray]],
-          info: dict[str, Any], version: str) -> tuple[bytes, dict[str, Any]]:
-    """The bundle's bytes and manifest.
+          info: dict[str, Any], version: str, key: Any = None) -> tuple[bytes, dict[str, Any]]:
+    """The bundle's bytes and manifest, signed with ``key`` (an Ed25519 private key) if given.
 
     ``heads`` and ``held_out`` (samples, labels) are keyed by ``sg`` and/or ``dg``; ``info`` holds
     the manifest's descriptive fields (layout, feature_spec, segmentation, training, metrics,
@@ -131,8 +134,11 @@ def build(heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np
             raise UserError(f"export refused: the {kind.upper()} {head.method} head differs in ONNX Runtime by up to "
                             f"{diff:.2e} (limit {PARITY_TOLERANCE:g}) with {flips} different decisions on {len(x)} held-out samples")
         parity[kind] = {"samples": int(len(x)), "max_abs_diff": diff, "argmax_equal": True}
-        idx = _references(x32, np.asarray(y))
-        reference[kind] = {"inputs": x32[idx].tolist(), "probabilities": got[idx].tolist()}
+        classes = np.asarray(head.classes)
+        decided = classes[got.argmax(axis=1)]
+        idx = _references(np.asarray(y), decided)
+        reference[kind] = {"inputs": x32[idx].tolist(), "probabilities": got[idx].tolist(),
+                           "labels": [str(c) for c in decided[idx]]}
     manifest = {"format": mf.FORMAT, "format_version": mf.FORMAT_VERSION, "version": version, "heads": head_info,
                 **info, "parity": parity, "reference": reference, mf.HASH_FIELD: ""}
     model.model_version = mf.model_version(version)
@@ -144,6 +150,10 @@ def build(heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np
     helper.set_model_props(model, {mf.KEY: mf.canonical(manifest)})
     manifest[mf.HASH_FIELD] = mf.content_hash(model)
     helper.set_model_props(model, {mf.KEY: mf.canonical(manifest)})
+    if key is not None:
+        from pipeline.bundle.signing import sign
+
+        sign(model, key)
     return model.SerializeToString(), manifest
 
 
@@ -219,8 +229,9 @@ def evaluation_info(metrics: Mapping[str, float] | None, method: str) -> dict[st
 
 
 def write(folder: Any, heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np.ndarray]],
-          info: dict[str, Any], version: str | None = None) -> tuple[Any, dict[str, Any]]:
-    """Build the bundle and write ``folder/hri-<version>.onnx``, never over an existing one.
+          info: dict[str, Any], version: str | None = None, key: Any = None) -> tuple[Any, dict[str, Any]]:
+    """Build the bundle (signed with ``key`` if given) and write ``folder/hri-<version>.onnx``,
+    never over an existing one.
 
     Without ``version`` the newest bundle's version is bumped (see :func:`manifest.next_version`).
     """
@@ -235,6 +246,6 @@ def write(folder: Any, heads: Mapping[str, Head], held_out: Mapping[str, tuple[n
                  "feature_spec": info["feature_spec"]}
         version = mf.next_version(folder, draft, read_manifest)
     mf.parse_version(version)
-    data, manifest = build(heads, held_out, info, version)
+    data, manifest = build(heads, held_out, info, version, key)
     path = write_new(folder / f"hri-{version}.onnx", lambda tmp: tmp.write_bytes(data), "--version")
     return path, manifest

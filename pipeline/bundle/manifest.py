@@ -1,9 +1,13 @@
 """The bundle manifest: what a bundle holds, its semantic version and its content hash.
 
 The manifest is canonical JSON (sorted keys, no spaces) in the model's
-``metadata_props["hri.manifest"]``. Its ``content_sha256`` is the SHA-256 of the serialised
-model with that one field empty, so it covers the graph, the weights, the other metadata and
-the rest of the manifest: a changed byte anywhere shows.
+``metadata_props["hri.manifest"]``, schema-checked when read (:mod:`pipeline.bundle.schema`).
+Its ``content_sha256`` is the SHA-256 of the serialised model with that one field empty and
+without the signature (``metadata_props["hri.signature"]``, :mod:`pipeline.bundle.signing`),
+so it covers the graph, the weights, the other metadata and the rest of the manifest: a
+changed byte anywhere shows. It is unkeyed, so it guards against accidents (a damaged or
+half-copied file), not against someone who edits the file and hashes it again: that is the
+signature's job.
 """
 
 from __future__ import annotations
@@ -17,8 +21,12 @@ from typing import Any
 from pipeline.errors import UserError
 
 KEY = "hri.manifest"
+SIGNATURE_KEY = "hri.signature"
 FORMAT = "hri-bundle"
-FORMAT_VERSION = 1
+#: 2: reference outputs name their labels, the manifest is schema-checked, signatures.
+FORMAT_VERSION = 2
+#: Longest manifest read (an export's is tens of KiB).
+MAX_MANIFEST_CHARS = 4 * 2**20
 HASH_FIELD = "content_sha256"
 KINDS = ("sg", "dg")
 _SEMVER = re.compile(r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)$")
@@ -77,39 +85,57 @@ def next_version(folder: Path, manifest: dict[str, Any], read: Any) -> str:
 
 def content_hash(model: Any) -> str:
     """SHA-256 of ``model`` (an onnx ModelProto) serialised with the manifest's hash emptied."""
-    props = {p.key: p for p in model.metadata_props}
-    if KEY not in props:
+    import onnx
+
+    if KEY not in {p.key for p in model.metadata_props}:
         raise UserError("no hri manifest in the model (not an hri bundle)")
-    manifest = json.loads(props[KEY].value)
-    stored = props[KEY].value
-    props[KEY].value = canonical({**manifest, HASH_FIELD: ""})
-    try:
-        return hashlib.sha256(model.SerializeToString()).hexdigest()
-    finally:
-        props[KEY].value = stored
+    hashed = onnx.ModelProto()
+    hashed.CopyFrom(model)
+    kept = [p for p in hashed.metadata_props if p.key != SIGNATURE_KEY]
+    for p in kept:
+        if p.key == KEY:
+            p.value = canonical({**json.loads(p.value), HASH_FIELD: ""})
+    del hashed.metadata_props[:]
+    hashed.metadata_props.extend(kept)
+    return hashlib.sha256(hashed.SerializeToString()).hexdigest()
 
 
 def read(model: Any, source: str) -> dict[str, Any]:
-    """The manifest of ``model``, checked for format, version and shape; errors name ``source``."""
-    props = {p.key: p.value for p in model.metadata_props}
-    if KEY not in props:
+    """The manifest of ``model``, checked for format, version and schema; errors name ``source``."""
+    from pipeline.bundle import schema
+
+    props = [p.value for p in model.metadata_props if p.key == KEY]
+    if not props:
         raise UserError(f"{source}: an ONNX model but not an hri bundle (no {KEY} metadata)")
+    if len(props) > 1:
+        raise UserError(f"{source}: {len(props)} {KEY} entries; a bundle has one manifest")
+    if len(props[0]) > MAX_MANIFEST_CHARS:
+        raise UserError(f"{source}: the manifest is {len(props[0]) / 2**20:.1f} MiB (at most {MAX_MANIFEST_CHARS // 2**20} MiB)")
     try:
-        manifest = json.loads(props[KEY])
+        manifest = json.loads(props[0])
     except json.JSONDecodeError as exc:
         raise UserError(f"{source}: the manifest is not valid JSON ({exc.msg} at offset {exc.pos}); the file is damaged") from None
+    except RecursionError:
+        raise UserError(f"{source}: the manifest is nested too deeply to be an {FORMAT} manifest") from None
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise UserError(f"{source}: the manifest is not an {FORMAT} manifest")
     if manifest.get("format_version") != FORMAT_VERSION:
-        raise UserError(f"{source}: bundle format version {manifest.get('format_version')!r} is not supported "
+        raise UserError(f"{source}: bundle format version {schema.show(manifest.get('format_version'))} is not supported "
                         f"(this hri reads version {FORMAT_VERSION}; update hri or re-export the bundle)")
-    for field in ("version", "heads", "layout", "feature_spec", "reference", HASH_FIELD):
-        if field not in manifest:
-            raise UserError(f"{source}: the manifest has no {field!r}")
+    if _recanonical(manifest) != props[0]:  # repeated keys, NaN, other spellings: not what export writes
+        raise UserError(f"{source}: the manifest is not in canonical form (sorted keys, no spaces, no repeated keys); "
+                        "it was not written by hri export")
+    schema.check(manifest, source, KINDS)
     parse_version(manifest["version"])
-    if not manifest["heads"] or not set(manifest["heads"]) <= set(KINDS):
-        raise UserError(f"{source}: a bundle has heads among {', '.join(KINDS)}, this one {', '.join(manifest['heads']) or 'none'}")
     return manifest
+
+
+def _recanonical(manifest: dict[str, Any]) -> str | None:
+    """``canonical(manifest)``, or None for what canonical JSON cannot hold (NaN, infinities)."""
+    try:
+        return canonical(manifest)
+    except ValueError:
+        return None
 
 
 def kinds(heads: Any) -> tuple[str, ...]:

@@ -2,7 +2,9 @@
 tasks, source, robot, speech, screen, transcript and recording, then one live run.
 
 Checks come in a fixed order, each a one-line :class:`~pipeline.errors.UserError`, before
-the robot link opens. The run ends with the script, ``duration``, or Ctrl-C (SIGTERM too,
+the robot link opens; the bundle's first: loaded, verified and admitted
+(:func:`pipeline.bundle.signing.admit`: a real robot runs only a bundle signed by a trusted
+key, unless ``allow_unsigned``). The run ends with the script, ``duration``, or Ctrl-C (SIGTERM too,
 where the command maps it so): either way the robot is stopped, speech ends, the recording
 is closed and ``<transcript>.summary.json`` gets the run's latencies.
 """
@@ -47,6 +49,8 @@ class DeployOptions:
     duration: float | None
     zone: float
     seed: int
+    trust: tuple[Path, ...] = ()
+    allow_unsigned: bool = False
 
 
 @dataclass(frozen=True)
@@ -101,11 +105,20 @@ def _recording(ws: Workspace, o: DeployOptions, who: str, bundle: Bundle, src: A
     return target, RecordingWriter(target, src.layout, session, wall_clock=live)
 
 
+def _admit(ws: Workspace, o: DeployOptions, b: Bundle) -> str | None:
+    """Refuse a bundle the robot may not run; the warning to show for one it runs unsigned."""
+    from pipeline.bundle.signing import admit, trusted_keys
+
+    real = o.robot not in ("sim", "dry")  # kst://, or a spec open_robot refuses later: fail closed
+    return admit(b.source, b.signer, trusted_keys(o.trust, ws.trust), real, o.allow_unsigned).warning
+
+
 def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], None],
-           on_ready: Callable[[str | None], None]) -> DeployResult:
+           on_ready: Callable[[str | None], None], *, on_warning: Callable[[str], None]) -> DeployResult:
     """Assemble the runtime, call ``on_ready`` with the screen's URL (None without one), run it.
 
-    ``on_log`` sees every transcript entry as it is written."""
+    ``on_log`` sees every transcript entry as it is written; ``on_warning`` gets the one line
+    said before the run when the bundle is unsigned or its key untrusted."""
     from pipeline.bundle.load import newest as newest_bundle
     from pipeline.runtime import load_bundle
     from pipeline.runtime.deploy import DeployConfig, Runtime
@@ -118,6 +131,9 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
     path = o.bundle or newest_bundle(ws.artifacts / "bundles")
     b = load_bundle(path)
     b.verify()
+    warning = _admit(ws, o, b)
+    if warning:
+        on_warning(warning)
     worker = load_script(o.script) if o.script else None
     if worker and not o.source.startswith("sim"):
         raise UserError("--script drives the simulated worker: use it with --source sim")
