@@ -1,4 +1,4 @@
-"""Open, verify and run a bundle with numpy, onnx and onnxruntime only (the cell PC's stack).
+"""Open, verify and run a bundle with numpy, onnx, onnxruntime and cryptography only (the cell PC's stack).
 
 ``load(path)`` refuses, each with one line naming the file: a file that is not ONNX, a tensor
 kept in another file, an ONNX model without an hri manifest, an unknown bundle format version,

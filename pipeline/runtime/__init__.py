@@ -1,4 +1,4 @@
-"""The live runtime on the cell PC: numpy, onnx and onnxruntime, nothing from training.
+"""The live runtime on the cell PC: numpy, onnx, onnxruntime and cryptography, nothing from training.
 
 ``load_bundle`` opens and checks a bundle; the recognizer, PRTM, robots and feedback build on it.
 """
