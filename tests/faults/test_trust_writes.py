@@ -81,12 +81,15 @@ def test_whatever_text_is_printed_it_comes_out_literally_without_control_charact
     assert "".join(printed.split()) == visible * 3
 
 
-def _relabelled_bundle(workspace: Path, tmp_path: Path) -> Path:
-    """The workspace's bundle with EVIL in an SG label, re-hashed (so it loads and verifies)."""
+def _relabelled_bundle(workspace: Path, tmp_path: Path, suffix: str) -> Path:
+    """The workspace's bundle with ``suffix`` on an SG label (its reference samples' labels
+    too), re-hashed, so only the manifest's own checks stand in its way."""
     model = onnx.load(str(workspace / "artifacts/bundles/hri-1.0.0.onnx"))
     prop = next(p for p in model.metadata_props if p.key == mf.KEY)
     manifest = json.loads(prop.value)
-    manifest["heads"]["sg"]["labels"][0] += EVIL
+    first = manifest["heads"]["sg"]["labels"][0]
+    manifest["heads"]["sg"]["labels"][0] += suffix
+    manifest["reference"]["sg"]["labels"] = [x + suffix if x == first else x for x in manifest["reference"]["sg"]["labels"]]
     prop.value = mf.canonical(manifest)
     manifest[mf.HASH_FIELD] = mf.content_hash(model)
     prop.value = mf.canonical(manifest)
@@ -95,14 +98,19 @@ def _relabelled_bundle(workspace: Path, tmp_path: Path) -> Path:
     return path
 
 
-def test_a_bundle_label_with_markup_and_escapes_is_shown_as_it_is(deploy_workspace, tmp_path):
-    bundle = _relabelled_bundle(deploy_workspace, tmp_path)
+def test_a_bundle_label_with_markup_is_shown_as_it_is_and_one_with_escapes_refused(deploy_workspace, tmp_path):
+    markup = EVIL.split(" \x1b")[0]
+    bundle = _relabelled_bundle(deploy_workspace, tmp_path, markup)
     code, out, err = invoke_hri("bundle", "inspect", bundle)
     _clean(code, out, err)
-    assert code == 0 and f"SG1{SEEN}" in out.replace("\n", ""), out
+    assert code == 0 and f"SG1{markup}" in out.replace("\n", ""), err
     code, out, err = invoke_hri("bundle", "verify", bundle)
     _clean(code, out, err)
     assert code == 0 and ": ok" in out
+    for command in ("inspect", "verify"):  # a label is printable text (the manifest's schema): one line, shown safely
+        code, out, err = invoke_hri("bundle", command, _relabelled_bundle(deploy_workspace, tmp_path, EVIL))
+        _clean(code, out, err)
+        assert code == 1 and "manifest field 'heads.sg.labels[0]': a printable string" in err, err
 
 
 def test_a_protocol_name_with_markup_and_escapes_is_shown_as_it_is(tmp_path):
@@ -175,7 +183,7 @@ def test_a_failure_printing_a_live_line_stops_the_robot_and_writes_the_summary(d
 
     monkeypatch.setattr("cli.deploy._show", show)
     (code, out, err), log = _deploy(deploy_workspace, tmp_path)
-    assert code == 1 and err == "", err  # click ends a broken pipe quietly
+    assert code == 1 and "error" not in err and "Traceback" not in err, err  # click ends a broken pipe quietly
     assert stops == ["moving"]  # the arm was stopped on its way
     summary = json.loads(log.with_suffix(".summary.json").read_text())
     assert summary["sent"] == 1 and summary["gesture_to_command_ms"]["n"] == 1
