@@ -51,6 +51,10 @@ step beyond the limits as a robot-side fault; a stop is instantaneous (no brakin
 Numbers: replies use the shortest round-trip digits (as Java 19+; older Javas sometimes print
 one digit more). Lines are decoded as UTF-8. Commands the real server knows but the fake does
 not implement are recorded in ``unsupported`` and get no reply.
+
+Faults it plays on request, for the tests: a robot-side fault (``fault``), a cut link
+(``drop``), late replies (``delay_s``), replies sent a byte at a time (``drip_s``), unasked text
+(``inject``) and a flood of bytes (``flood``).
 """
 
 from __future__ import annotations
@@ -62,6 +66,7 @@ import re
 import socket
 import threading
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from decimal import Decimal
 
@@ -182,8 +187,10 @@ class FakeKstServer:
 
     def __init__(self, *, servoing: bool = True, joints: tuple[float, ...] = (0.0,) * 7,
                  accept_timeout_s: float = 60.0, cycle_s: float = 0.005, delay_s: float = 0.0,
-                 port: int = 0) -> None:
+                 drip_s: float = 0.0, port: int = 0) -> None:
         self.servoing, self.accept_timeout_s, self.cycle_s, self.delay_s = servoing, accept_timeout_s, cycle_s, delay_s
+        self.drip_s = drip_s  # > 0: each reply goes out a byte at a time, drip_s apart
+        self.flood_at: float | None = None  # time.monotonic() of a flood's first byte
         self.received: list[str] = []
         self.unknown: list[str] = []
         self.unsupported: list[str] = []
@@ -234,6 +241,31 @@ class FakeKstServer:
             with life.send_lock:
                 if life.client is not None:
                     life.client.sendall(text.encode())
+
+    def flood(self, chunks: Iterable[bytes]) -> None:
+        """Send ``chunks`` to the client from a thread of its own, as fast as it takes them, and
+        no reply meanwhile (an app or a line gone wrong: KST itself never does this). Returns at once."""
+        life = self._life
+        if life is None:
+            return
+
+        def send() -> None:
+            with life.send_lock:
+                self.flood_at = time.monotonic()
+                for chunk in chunks:
+                    while True:
+                        try:
+                            life.client.sendall(chunk)
+                            break
+                        except TimeoutError:  # the client reads no more; some of the chunk may have gone
+                            if life.killed.is_set():
+                                return
+                        except (OSError, AttributeError):  # the client has gone
+                            return
+
+        thread = threading.Thread(target=send, name="fake kst flood", daemon=True)
+        life.threads.append(thread)
+        thread.start()
 
     def stop_app(self) -> None:
         """Stop the app as the smartPAD does: the motion stops, both sockets close, connects are refused."""
@@ -306,8 +338,12 @@ class FakeKstServer:
                 return
             with life.send_lock:
                 try:
-                    if life.client is not None:
-                        life.client.sendall(data)
+                    for part in [data[i:i + 1] for i in range(len(data))] if self.drip_s else [data]:
+                        if life.client is None:
+                            break
+                        life.client.sendall(part)
+                        if self.drip_s and life.killed.wait(self.drip_s):
+                            break
                 except OSError:  # the client has gone: sendCommand's write fails and returns false
                     pass
 
