@@ -25,11 +25,15 @@ unanswered, and moves in one of two modes, chosen at connect:
   the segment under way.
 
 Either way a stop is confirmed by joint readings (two in a row ``still_rad`` apart at most, after
-the server acknowledged the stop), and an arrival by the readings reaching the target. Reply
-deadlines run on the host's monotonic clock. A lost link is final for that app: the state says to
-restart it on the smartPAD, and ``update`` tries a new connection every ``reconnect_s``, which
-counts only once the app answers ``getJointsPositions`` again (an app that lost its client still
-accepts TCP connections and never answers them).
+the server acknowledged the stop), and an arrival by the readings reaching the target. Every reply
+has a deadline on the host's monotonic clock: ``timeout_s``, and for a PTP's arrival its segment's
+``segment_s`` more. The socket is read by the link's own thread (:mod:`.kst_link`, which bounds a
+reply's length, the replies waiting and each send), so ``update``, ``state`` and ``stop`` only
+take what has arrived and never wait on the network. A lost link is final for that app: the arm
+is held by what can still be sent, the state says why and to restart the app on the smartPAD,
+and ``update`` tries a new connection every ``reconnect_s``, which counts only once the app
+answers ``getJointsPositions`` again (an app that lost its client still accepts TCP connections
+and never answers them).
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.runtime.robots.base import Pose, RobotError, RobotState
+from pipeline.runtime.robots.kst_link import CLOSED, KstLink
 from pipeline.runtime.robots.trajectory import MAX_SPEED, Follower, JointPath
 
 MODES = ("auto", "servo", "ptp")
@@ -51,7 +56,7 @@ MODE_TEXT = {"servo": "servo (DirectServo: the trajectory is streamed and a Stop
              "ptp": "ptp (no DirectServo: PTP segments of at most 0.1 s; a Stop takes effect when the segment under way ends)"}
 RESTART = "restart the KST application on the smartPAD; hri connects again when it answers"
 _JOINTS = "getJointsPositions"
-_ARRIVED = "doPTPinJS (arrival)"  # the second ``done`` of a PTP, which has no deadline
+_ARRIVED = "doPTPinJS (arrival)"  # the second ``done`` of a PTP, due once its segment has been moved
 _LAG_S = 0.1  # how far a reading may trail the streamed setpoint: a setpoint, a reading, a pass
 
 
@@ -78,45 +83,6 @@ def _name(command: str) -> str:
 def _reason(exc: BaseException) -> str:
     text = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
     return " ".join(text.split())
-
-
-class _Link:
-    """One TCP connection to the app, non-blocking after the handshake: whole reply lines in."""
-
-    def __init__(self, sock: socket.socket, rest: bytes, sent: list[str]) -> None:
-        self.sock, self.buf, self.sent = sock, bytearray(rest), sent
-        self.closed = False
-
-    def send(self, line: str) -> None:
-        self.sent.append(line)
-        try:
-            self.sock.sendall(f"{line}\n".encode("ascii"))
-        except OSError:
-            self.closed = True
-
-    def lines(self) -> list[str]:
-        """The complete lines that have arrived (``closed`` is set if the peer went away)."""
-        while not self.closed:
-            try:
-                data = self.sock.recv(65536)
-            except BlockingIOError:
-                break
-            except OSError:
-                self.closed = True
-                break
-            if not data:
-                self.closed = True
-                break
-            self.buf += data
-        *lines, rest = self.buf.split(b"\n")
-        self.buf = bytearray(rest)
-        return [s for s in (raw.decode("ascii", errors="replace").strip() for raw in lines) if s]
-
-    def close(self, farewell: bool) -> None:
-        if farewell and not self.closed:
-            self.send("end")
-        self.sock.close()
-        self.closed = True
 
 
 @dataclass
@@ -151,7 +117,7 @@ class KstRobot:
         self._where = f"{host}:{port}"
         self.sent: list[str] = []  # every line sent, for logs and tests
         self.speed_limit = math.inf  # m/s at the arm's fastest point, set by the speed-and-separation monitor
-        self._link: _Link | None = None
+        self._link: KstLink | None = None
         self._status, self._pose, self._error = "idle", None, None
         self._joints: tuple[float, ...] = ()
         self._reading_at = -math.inf  # monotonic time of the newest joint reading
@@ -220,12 +186,14 @@ class KstRobot:
         now = time.monotonic()
         for line in self._link.lines():
             self._take(line, now)
-        if self._link is not None and self._link.closed:
+        if self._link.fault is not None:
             self._lose_link()
             return
         if self._done is not None and self._done[1] is not None and now >= self._done[1]:
-            self._done = (self._done[0], None)  # late is failed once; a reply still coming is consumed
-            self._fail(f"{_name(self._done[0])}: no reply within {self.timeout_s:g} s")
+            command = self._done[0]
+            self._done = (command, None)  # late is failed once; a reply still coming is consumed
+            self._fail(f"doPTPinJS: no arrival within {self.segment_s + self.timeout_s:g} s" if command == _ARRIVED
+                       else f"{_name(command)}: no reply within {self.timeout_s:g} s")
         if self._asked and now - self._asked[0] >= self.timeout_s:
             self._asked = []
             self._fail(f"{_JOINTS}: no reply within {self.timeout_s:g} s")
@@ -238,6 +206,8 @@ class KstRobot:
     def disconnect(self) -> None:
         """Confirm a stop under way (up to ``timeout_s``), then send ``end`` and close. Never raises."""
         if self._dialer is not None:
+            if self._redial is not None:
+                self._redial.add_done_callback(_discard)
             self._dialer.shutdown(wait=False, cancel_futures=True)
             self._dialer, self._redial = None, None
         if self._link is None:
@@ -255,7 +225,7 @@ class KstRobot:
 
     # --- connecting -----------------------------------------------------------------------
 
-    def _adopt(self, link: _Link, joints: tuple[float, ...]) -> None:
+    def _adopt(self, link: KstLink, joints: tuple[float, ...]) -> None:
         self._link, self._joints, self._reading_at = link, joints, time.monotonic()
         self._status, self._error = "idle", None
 
@@ -263,35 +233,27 @@ class KstRobot:
         """``servo`` if the app starts a DirectServo motion (which holds the arm where it is) and no
         ``nak`` follows within ``probe_s``, else ``ptp``; the servo loop is ended again either way."""
         link = self._link
-        link.sock.setblocking(True)
         try:
             link.send("startDirectServoJoints")
             try:
-                first, rest = _read_line(link.sock, time.monotonic() + self.timeout_s, bytes(link.buf))
+                first = link.line(time.monotonic() + self.timeout_s)
             except TimeoutError:
-                link.buf = bytearray()
                 return "ptp"  # unanswered: this app has no DirectServo
             refused = first != "done"
             try:
-                second, rest = _read_line(link.sock, time.monotonic() + self.probe_s, rest)
-                refused = refused or second == "nak"
+                refused = link.line(time.monotonic() + self.probe_s) == "nak" or refused
             except TimeoutError:
                 pass
-            link.buf = bytearray(rest)
             link.send("stopDirectServoJoints")
-            line, rest = _read_line(link.sock, time.monotonic() + self.timeout_s, bytes(link.buf))
-            link.buf = bytearray(rest)
+            line = link.line(time.monotonic() + self.timeout_s)
             if line != "done":
                 raise RobotError(f"KUKA Sunrise server at {self._where}: stopDirectServoJoints answered {line[:40]!r}")
             return "ptp" if refused else "servo"
-        except (OSError, ConnectionError) as exc:
+        except OSError as exc:  # the connection ended, or the stop was not answered
             link.close(farewell=False)
             self._link = None
             raise RobotError(f"KUKA Sunrise server at {self._where}: link lost while finding the motion mode "
                              f"({_reason(exc)})") from None
-        finally:
-            if self._link is not None:
-                link.sock.setblocking(False)
 
     def _try_reconnect(self) -> None:
         """After a lost link: a new connection every ``reconnect_s``, tried in the background so the
@@ -369,8 +331,8 @@ class KstRobot:
             self._confirm_stop()
         elif command.startswith("jp_"):
             self._main("doPTPinJS")
-        elif command == "doPTPinJS":
-            self._done = (_ARRIVED, None)  # the blocking motion: its end has no deadline
+        elif command == "doPTPinJS":  # the blocking motion: at most segment_s of the path (see _segments)
+            self._done = (_ARRIVED, time.monotonic() + self.segment_s + self.timeout_s)
         elif m.segments:
             self._main(joints_line("jp", m.segments.pop(0)))
         else:
@@ -444,40 +406,34 @@ class KstRobot:
             self._done = None
 
     def _lose_link(self) -> None:
-        if self._link is not None:
-            self._link.close(farewell=False)
-            self._link = None
+        """The connection has ended (:attr:`KstLink.fault`): the arm held by what can still be sent
+        (a servo motion as any failure, then ``end``, which also ends the servo loop), the reason
+        said in one line, a new connection tried later."""
+        link = self._link
+        error = f"link lost: {RESTART}" if link.fault == CLOSED else f"link lost ({link.fault}): {RESTART}"
+        if link.writable:
+            self._fail(error)
+        link.close(farewell=True)
+        self._link = None
         self._motion, self._stopping, self._done, self._asked = None, None, None, []
-        self._status, self._error = "failed", f"link lost: {RESTART}"
+        self._status, self._error = "failed", error
         self._lost_at = time.monotonic()
 
 
-def _read_line(sock: socket.socket, deadline: float, buf: bytes = b"") -> tuple[str, bytes]:
-    """One line from a blocking socket by ``deadline`` (monotonic), and the bytes after it."""
-    while b"\n" not in buf:
-        sock.settimeout(max(deadline - time.monotonic(), 1e-3))
-        data = sock.recv(4096)
-        if not data:
-            raise ConnectionError("it closed the connection")
-        buf += data
-    line, _, rest = buf.partition(b"\n")
-    return line.decode("ascii", errors="replace").strip(), rest
-
-
-def _dial(host: str, port: int, timeout_s: float, sent: list[str]) -> tuple[_Link, tuple[float, ...]]:
+def _dial(host: str, port: int, timeout_s: float, sent: list[str]) -> tuple[KstLink, tuple[float, ...]]:
     """Connect and read the joints, blocking up to ``timeout_s``; RobotError in one line if not."""
     where = f"{host}:{port}"
     deadline = time.monotonic() + timeout_s
     try:
         sock = socket.create_connection((host, port), timeout=timeout_s)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
     except OSError as exc:
         raise RobotError(f"KUKA Sunrise server at {where} unreachable ({_reason(exc)}): start the KST application "
                          "on the smartPAD (it serves one client and ends with it)") from None
+    link = KstLink(sock, sent)
     try:
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        sent.append(_JOINTS)
-        sock.sendall(f"{_JOINTS}\n".encode())
-        line, rest = _read_line(sock, deadline)
+        link.send(_JOINTS)
+        line = link.line(deadline)
         joints = _floats(line, 7)
         if joints is None:
             raise ValueError(f"it answered {line[:40]!r}")
@@ -486,7 +442,12 @@ def _dial(host: str, port: int, timeout_s: float, sent: list[str]) -> tuple[_Lin
     except (OSError, ValueError) as exc:
         reason = _reason(exc)
     else:
-        sock.setblocking(False)
-        return _Link(sock, rest, sent), joints
-    sock.close()
+        return link, joints
+    link.close(farewell=False)
     raise RobotError(f"KUKA Sunrise server at {where} did not answer {_JOINTS} ({reason})")
+
+
+def _discard(redial: Future) -> None:
+    """Close the connection a redial made after its robot was disconnected."""
+    if not redial.cancelled() and redial.exception() is None:
+        redial.result()[0].close(farewell=False)
