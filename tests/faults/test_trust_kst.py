@@ -197,11 +197,16 @@ def test_lines_the_app_does_not_take_end_the_link_within_the_send_deadline():
             assert sent[-1].startswith("jf_")  # no farewell on a link that takes nothing
 
 
-_LINE = st.one_of(st.binary(max_size=40), st.binary(min_size=MAX_REPLY - 1, max_size=MAX_REPLY + 1))
+_LINE = st.one_of(st.binary(max_size=12).map(lambda b: b.replace(b"\n", b"")),
+                  st.integers(MAX_REPLY - 1, MAX_REPLY + 1).map(lambda n: b"7" * n))  # about the bound
+#: some lines, a run of readings (up to the unread bound, so that the lines about it may pass it), some more
+_RUNS = st.sampled_from([0, 3, MAX_UNREAD - 8, MAX_UNREAD - 1, MAX_UNREAD])
+_LINES = st.tuples(st.lists(_LINE, max_size=6), _RUNS, st.lists(_LINE, max_size=4)).map(
+    lambda t: t[0] + [b"0.5_" * 7] * t[1] + t[2])
 
 
-@settings(max_examples=60, deadline=None)
-@given(st.lists(_LINE.map(lambda b: b.replace(b"\n", b"")), max_size=MAX_UNREAD + 4), st.randoms(use_true_random=False))
+@settings(max_examples=60, deadline=None, derandomize=True, database=None)
+@given(_LINES, st.randoms(use_true_random=False))
 def test_the_link_gives_whole_lines_until_the_first_bound_broken_and_names_it(lines, rng):
     data = b"".join(line + b"\n" for line in lines)
     cuts = sorted(rng.sample(range(1, len(data)), min(5, len(data) - 1))) if len(data) > 1 else []
