@@ -28,7 +28,8 @@ from hypothesis import strategies as st  # noqa: E402
 
 from pipeline.runtime.robots.base import Pose  # noqa: E402
 from pipeline.runtime.robots.kst import KstRobot  # noqa: E402
-from pipeline.runtime.robots.kst_link import CLOSED, MAX_REPLY, MAX_UNREAD, SEND_S, TOO_LONG, TOO_MANY, KstLink  # noqa: E402
+from pipeline.runtime.robots.kst_link import (  # noqa: E402
+    CLOSED, MAX_REPLY, MAX_UNREAD, NOT_SENT, SEND_S, TOO_LONG, TOO_MANY, KstLink)
 
 START = (0.0, 0.5, 0.0, -1.0, 0.0, 1.0, 0.0)
 FAR = Pose("far", joints=(0.9, 0.2, -0.6, -0.6, 0.5, 0.4, 1.2))
@@ -191,7 +192,7 @@ def test_lines_the_app_does_not_take_end_the_link_within_the_send_deadline():
                 slowest = max(slowest, time.monotonic() - called)
                 if link.fault is not None:
                     break
-            assert link.fault == f"a line not sent within {SEND_S * 1e3:g} ms" and not link.writable
+            assert link.fault == NOT_SENT and not link.writable
             assert slowest <= SEND_S + 0.03 and len(sent) > 1
             link.close(farewell=True)
             assert sent[-1].startswith("jf_")  # no farewell on a link that takes nothing

@@ -22,6 +22,7 @@ arm by what it can still send and says to restart the app.
 from __future__ import annotations
 
 import queue
+import select
 import socket
 import threading
 import time
@@ -32,6 +33,7 @@ SEND_S = 0.02
 CLOSED = "the connection closed"
 TOO_LONG = f"a reply longer than {MAX_REPLY} bytes, where KST's are under 200"
 TOO_MANY = f"more than {MAX_UNREAD} replies unread: the app floods the link"
+NOT_SENT = f"a line not sent within {SEND_S * 1e3:g} ms"
 _RECV = 4096
 
 
@@ -44,18 +46,25 @@ class KstLink:
         self.writable = True  # lines can still go out (the app may still act on them)
         self._replies: queue.Queue[str] = queue.Queue(MAX_UNREAD)
         self._lock = threading.Lock()
-        sock.settimeout(SEND_S)  # bounds every send; the reader's recv just waits again
+        sock.settimeout(None)  # the reader blocks until bytes come (no wake-ups); sends never block (see send)
         threading.Thread(target=self._read, name="kst reader", daemon=True).start()
 
     def send(self, line: str) -> None:
-        """Send one line within ``SEND_S``; a line that cannot go out ends the connection."""
+        """Send one line within ``SEND_S``; a line that cannot go out ends the connection (part of it
+        may have gone, so nothing after it would be read right)."""
         if not self.writable:
             return
         self.sent.append(line)
+        data, deadline = memoryview(f"{line}\n".encode("ascii")), time.monotonic() + SEND_S
         try:
-            self.sock.sendall(f"{line}\n".encode("ascii"))
-        except TimeoutError:  # part of it may have gone: nothing after it could be read right
-            self._end(f"a line not sent within {SEND_S * 1e3:g} ms", writable=False)
+            while data:
+                try:
+                    data = data[self.sock.send(data, socket.MSG_DONTWAIT):]
+                except BlockingIOError:
+                    left = deadline - time.monotonic()
+                    if left <= 0 or not select.select([], [self.sock], [], left)[1]:
+                        self._end(NOT_SENT, writable=False)
+                        return
         except OSError:
             self._end(CLOSED, writable=False)
 
@@ -110,8 +119,6 @@ class KstLink:
         while self.fault is None:
             try:
                 data = self.sock.recv(_RECV)
-            except TimeoutError:
-                continue
             except OSError:
                 data = b""
             if not data:
