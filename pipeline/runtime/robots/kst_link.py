@@ -1,6 +1,6 @@
 """The KUKA client's TCP connection to the KST server app, bounded so that the app can never stall
 the live loop: a reader thread turns the bytes that arrive into reply lines, and the loop only
-takes the lines already there; a line goes out within ``SEND_S`` or not at all.
+takes the lines already there; a line that cannot go out within ``SEND_S`` ends the connection.
 
 The bounds, and why:
 
