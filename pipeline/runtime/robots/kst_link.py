@@ -10,9 +10,9 @@ The bounds, and why:
   most 24 characters ("-2.2250738585072014E-308"), one more on older Javas. 1024 leaves over
   five times that.
 - ``MAX_UNREAD`` lines waiting. The client has at most one reading and one command outstanding,
-  which brings two lines at most (a PTP's ack and its arrival); 64 unread is a flood.
+  three lines at most (the reading, a PTP's ack and its arrival); 64 unread is a flood.
 - ``SEND_S`` for a line to go out. The server reads every line at once in its reader thread, so a
-  line the kernel cannot take at once means the app reads no more.
+  line the kernel cannot take within 20 ms means the app reads no more.
 
 Breaking a bound ends the connection for good: the reader stops, so memory stays within about
 ``MAX_UNREAD * MAX_REPLY`` bytes, and ``fault`` says why in words. The KUKA client then holds the
