@@ -152,5 +152,5 @@ def keygen_cmd(
     from pipeline.bundle.signing import key_id, keygen, load_public
 
     private, public = keygen(folder, name)
-    console.print(f"key {key_id(load_public(public))}: private {private} (mode 0600), public {public}", highlight=False, markup=False)
+    console.print(f"key {key_id(load_public(public))}: private {private} (mode 0600), public {public}", highlight=False, soft_wrap=True)
     echo(public)

@@ -136,13 +136,18 @@ class Runtime:
         """Stop the robot (fail safe), take the requested snapshot (of a run that started),
         close every link; also after a ``start()`` that failed half-way."""
         self.robot.stop()
-        if self.snapshot is not None and self.link is not None:
+        if self.snapshot is not None and self.started:
             self.robot.snapshot(self.snapshot)
         self.robot.disconnect()
         for part in (self.client, self.link, self.screen):
             if part is not None:
                 part.close()
         self.source.close()
+
+    @property
+    def started(self) -> bool:
+        """``start()`` went through: source, bundle, robot and link all up."""
+        return self.link is not None
 
     @property
     def finished(self) -> bool:

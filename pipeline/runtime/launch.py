@@ -184,6 +184,11 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
             if writer is not None:
                 writer.close()
             summary = runtime.stats.summary()
-            write_new(log_path.with_suffix(".summary.json"), lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n"),
-                      "--log")
+            if runtime.started:
+                write_new(log_path.with_suffix(".summary.json"),
+                          lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n"), "--log")
+            else:  # a run that never began (the robot unreachable, ...) leaves nothing behind: it made these, empty
+                for made in (log_path, target):
+                    if made is not None:
+                        made.unlink(missing_ok=True)
     return DeployResult(summary, log_path, interrupted, target)
