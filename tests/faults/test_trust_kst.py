@@ -26,7 +26,7 @@ from fake_kst import FakeKstServer  # noqa: E402
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from pipeline.runtime.robots.base import Pose  # noqa: E402
+from pipeline.runtime.robots.base import Pose, RobotError  # noqa: E402
 from pipeline.runtime.robots.kst import KstRobot  # noqa: E402
 from pipeline.runtime.robots.kst_link import (  # noqa: E402
     CLOSED, MAX_REPLY, MAX_UNREAD, NOT_SENT, SEND_S, TOO_LONG, TOO_MANY, KstLink)
@@ -157,9 +157,11 @@ def test_a_ptp_arrival_that_never_comes_fails_on_its_deadline():
         slowest, failed = _run(robot, 3.0, _failed)
         allowed = robot.segment_s + TIMEOUT_S  # a segment's motion and the reply deadline
         assert failed is not None and allowed <= failed - started <= allowed + SAFE_S
-        assert _one_line(robot.state().error) == f"doPTPinJS: no arrival within {allowed:g} s"
+        assert _one_line(robot.state().error).startswith(f"doPTPinJS: no arrival within {allowed:g} s (the app waits")
         assert slowest < UPDATE_S and robot.state().connected  # the readings still came: the link is up
         robot.stop()
+        with pytest.raises(RobotError, match="doPTPinJS never answered; check the arm on the smartPAD, or restart"):
+            robot.move_to(FAR)  # the app's main loop is still in that PTP: a Stop cannot free it, and the line says so
         robot.disconnect()
 
 

@@ -145,6 +145,9 @@ class KstRobot:
             raise RobotError(f"robot {self.name}: pose {pose.name!r} has no joints_deg (KST moves in joint space)")
         self._usable()
         if self._status in ("moving", "stopping") or self._done is not None:
+            if self._status not in ("moving", "stopping") and self._done[1] is None:  # a late reply: stop cannot help
+                raise RobotError(f"robot {self.name}: cannot move to {pose.name!r}: {_name(self._done[0])} never answered; "
+                                 "check the arm on the smartPAD, or restart the KST application")
             doing = self._status if self._status in ("moving", "stopping") else f"waiting for {self._done[0]}"
             raise RobotError(f"robot {self.name}: cannot move to {pose.name!r} while {doing}; stop first")
         path = JointPath.plan(np.array(self._joints), np.array(pose.joints), self.rel_vel)
@@ -192,7 +195,8 @@ class KstRobot:
         if self._done is not None and self._done[1] is not None and now >= self._done[1]:
             command = self._done[0]
             self._done = (command, None)  # late is failed once; a reply still coming is consumed
-            self._fail(f"doPTPinJS: no arrival within {self.segment_s + self.timeout_s:g} s" if command == _ARRIVED
+            self._fail(f"doPTPinJS: no arrival within {self.segment_s + self.timeout_s:g} s (the app waits for the arm: "
+                       "check it on the smartPAD, or restart the KST application)" if command == _ARRIVED
                        else f"{_name(command)}: no reply within {self.timeout_s:g} s")
         if self._asked and now - self._asked[0] >= self.timeout_s:
             self._asked = []
