@@ -10,11 +10,14 @@ robot, stand relaxed) so that what follows starts from a known pose inside the z
       - gestures: {labels: [SG1, ..., DG4], repetitions: 60, sg_s: 2.5, dg_s: 3.5, rest_s: 1.0}
       - composed: {sequences: [[DG1, SG2], ...], repetitions: 10, step_s: 12}
       - walk: {seconds: 8}
+      - work: {seconds: 60, activities: [bins, screw, carry, walk, talk, scratch]}
 
 Calibration blocks are the paper's (section 2): a static pose and slow motion of equal
 length. Gestures are performed in rounds, each round every label once in a seeded random
 order, so fatigue and drift spread over all classes. A composed step is the paper's
-Fig. 9: B-DG pose, DG, E-DG pose, inter-gesture transition, SG.
+Fig. 9: B-DG pose, DG, E-DG pose, inter-gesture transition, SG. A work section is ordinary
+assembly work between commands (no gesture meant): its ``seconds`` are shared equally by one
+``work`` step per listed activity, in the order listed (repeat a name to interleave).
 """
 
 from __future__ import annotations
@@ -29,7 +32,11 @@ from pipeline.yamlfiles import builtin_names, finite, load
 
 MAX_STEP_S = 3600.0  # one prompted step; the paper's longest is 12 s
 MAX_REPETITIONS = 10_000  # the paper's protocol repeats each gesture 60 times
-STEP_KINDS = ("ready", "walk", "rest", "calibration-static", "calibration-motion", "sg", "dg", "composed")
+STEP_KINDS = ("ready", "walk", "rest", "calibration-static", "calibration-motion", "sg", "dg", "composed", "work")
+#: What a ``work`` step's worker does (its label): pick parts from bins, drive screws, carry a
+#: box, walk about and turn, talk with the hands, scratch the head now and then.
+WORK_ACTIVITIES = ("bins", "screw", "carry", "walk", "talk", "scratch")
+_SECTIONS = "calibration, gestures, composed, walk, work"
 
 
 @dataclass(frozen=True)
@@ -65,6 +72,7 @@ _DEFAULT_PROMPTS = {
     "rest": "Rest, arms down.",
     "calibration-static": "Hold still in a relaxed pose.",
     "calibration-motion": "Move both arms slowly and continuously.",
+    "work": "Carry on with your work.",
 }
 
 
@@ -116,13 +124,13 @@ def expand(data: Any, source: str = "protocol") -> Protocol:
 
     for i, entry in enumerate(sections):
         if not isinstance(entry, dict) or len(entry) != 1:
-            raise UserError(f"{source}: field 'sections[{i}]': one of calibration, gestures, composed, walk")
+            raise UserError(f"{source}: field 'sections[{i}]': one of {_SECTIONS}")
         (kind, section), = entry.items()
         section = section or {}
         where = f"sections[{i}].{clip(str(kind), 100)}"
         if not isinstance(section, dict):
             raise UserError(f"{source}: field '{where}': must be a mapping")
-        if kind != "walk":
+        if kind not in ("walk", "work"):
             add("ready", "ready", 0, _positive(section, "ready_s", 5.0, source, where))
         if kind == "calibration":
             add("calibration-static", "calibration-static", 1, _positive(section, "static_s", 10.0, source, where))
@@ -160,6 +168,14 @@ def expand(data: Any, source: str = "protocol") -> Protocol:
                 add("rest", "rest", 0, rest_s)
         elif kind == "walk":
             add("walk", "walk", 0, _positive(section, "seconds", 8.0, source, where))
+        elif kind == "work":
+            seconds = _positive(section, "seconds", 60.0, source, where)
+            activities = section.get("activities", list(WORK_ACTIVITIES))
+            if not isinstance(activities, list) or not activities or not all(a in WORK_ACTIVITIES for a in activities):
+                raise UserError(f"{source}: field '{where}.activities': a list of work activities out of "
+                                f"{', '.join(WORK_ACTIVITIES)}, got {quote(activities)}")
+            for activity in activities:
+                add("work", activity, 0, seconds / len(activities))
         else:
-            raise UserError(f"{source}: field '{where}': unknown section (calibration, gestures, composed, walk)")
+            raise UserError(f"{source}: field '{where}': unknown section ({_SECTIONS})")
     return Protocol(name=data["name"], steps=tuple(steps))

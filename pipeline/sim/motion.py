@@ -142,11 +142,13 @@ class Walk:
     repetition: int = 0
     label: str = "walk"
     kind: str = "dynamic"
+    swing: float = 1.0  # of the arms' gait swing: little while carrying something
 
     @classmethod
-    def over(cls, t0: float, start: np.ndarray, distance: float, speed: float, ramp: float, stride: float) -> Walk:
+    def over(cls, t0: float, start: np.ndarray, distance: float, speed: float, ramp: float, stride: float,
+             label: str = "walk", swing: float = 1.0) -> Walk:
         v = min(speed, distance / ramp)
-        return cls(t0, t0 + distance / v + ramp, start, v, speed, ramp, stride)
+        return cls(t0, t0 + distance / v + ramp, start, v, speed, ramp, stride, label=label, swing=swing)
 
     def _profile(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Distance walked and speed fraction at ``tau`` s into the walk."""
@@ -168,7 +170,7 @@ class Walk:
         out[:, _IDX["x"]] += dist * np.cos(heading)
         out[:, _IDX["y"]] += dist * np.sin(heading)
         out[:, _IDX["bob"]] += 0.012 * w * (np.cos(2.0 * phase) - 1.0)
-        swing = np.radians(14.0) * w * np.sin(phase)
+        swing = np.radians(14.0) * w * np.sin(phase) * self.swing
         out[:, _IDX["right.elevation"]] += swing
         out[:, _IDX["left.elevation"]] -= swing
         out[:, _IDX["torso.twist"]] -= 0.2 * swing
@@ -315,3 +317,16 @@ class Timeline:
         out[:, POSE_SLICE] += out[:, GAIN, None] * self.shake(t)
         return out[:, :GAIN]
 
+
+class PlanEnd:
+    """Where the plan on ``self.timeline`` ends so far: for classes that append to it."""
+
+    timeline: Timeline
+
+    @property
+    def _now(self) -> float:
+        return self.timeline.last.t1
+
+    @property
+    def _state(self) -> np.ndarray:
+        return self.timeline.last.end

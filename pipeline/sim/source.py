@@ -9,9 +9,10 @@ identical arrays. The clock is simulated (``now_ns`` is the time read up to) unl
 
 Ground truth: ``Annotation(label, kind, repetition, start_ns, stop_ns)``, static for held
 poses (``neutral``, ``SG<n>``, ``B-DG<n>``, ``E-DG<n>``) and dynamic for motions
-(``transition``, ``DG<n>``, ``IGT``, ``walk``, ``calibration-motion``); ``repetition`` is the
-step's. A hold lasts until the worker reacts to the next cue, so its annotation comes with a
-later read; the hold open when the source closes is never annotated.
+(``transition``, ``DG<n>``, ``IGT``, ``walk``, ``calibration-motion``); in a ``work`` step, the
+activity's label (``bins``, ``screw``, ...) for both. ``repetition`` is the step's. A hold
+lasts until the worker reacts to the next cue, so its annotation comes with a later read; the
+hold open when the source closes is never annotated.
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ class SimSource:
         key = subjects.stable_key(subject)
         session = np.random.default_rng([key, seed, 0])  # how the sensors sit and err today
         body = Body(Anthropometry(person.height), _mounts(session))
-        self.worker = Worker(person, load_library(), np.random.default_rng([key, seed, 1]))
+        self.worker = Worker(person, load_library(), np.random.default_rng([key, seed, 1]), (key, seed))
         streams = Streams((key, seed, 2))
         self._imu = ImuModel(ImuSpec(), body, self.worker.timeline, streams, session, self.start_ns)
         self._uwb = UwbModel(UwbSpec(), body, self.worker.timeline, streams, session, self.start_ns)

@@ -8,13 +8,14 @@ the robot.
 
 Ground truth rides on the segments' labels: held poses are static (``neutral``, ``SG<n>``,
 ``B-DG<n>``, ``E-DG<n>``), motions dynamic (``transition``, ``DG<n>``, ``IGT``, ``walk``,
-``calibration-motion``).
+``calibration-motion``); a ``work`` step's motions and holds carry its activity's label
+(``pipeline.sim.work``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -23,8 +24,9 @@ from pipeline.protocol import Step
 from pipeline.sim.body import POSE_SLICE, STATE
 from pipeline.sim.cell import ASIDE, BENCH, STATION, facing_robot
 from pipeline.sim.library import Library
-from pipeline.sim.motion import CHANNELS, GAIN, Hold, Ramp, Shake, Spline, Timeline, Walk, Wander
+from pipeline.sim.motion import CHANNELS, GAIN, Hold, PlanEnd, Ramp, Shake, Spline, Timeline, Walk, Wander
 from pipeline.sim.subjects import Subject
+from pipeline.sim.work import Work
 
 _X, _Y, _HEADING = STATE.index("x"), STATE.index("y"), STATE.index("heading")
 # Calibration motion (degrees): swing amplitudes and the pose offset they swing about, per joint.
@@ -32,13 +34,19 @@ _WANDER_AMPLITUDE = np.radians([8, 5, 4] + [25, 25, 20, 30, 30] * 2)
 _WANDER_CENTRE = np.radians([0, 0, 0] + [15, 40, 0, 45, 0] * 2)
 # Shaking of an expert holding still (rms degrees per joint); a subject's gain scales it.
 _SHAKE_RMS = np.radians([0.15, 0.25, 0.2] + [0.3, 0.3, 0.4, 0.4, 0.5] * 2)
+_WORK_SALT = 3  # after the source's 0, 1, 2: a work step's generator is (work_seed, salt, step index)
 
 
-class Worker:
-    """One person in the cell, driven by protocol steps."""
+class Worker(PlanEnd):
+    """One person in the cell, driven by protocol steps.
 
-    def __init__(self, subject: Subject, library: Library, rng: np.random.Generator):
+    ``rng`` drives every step but ``work``; each work step draws from its own generator seeded
+    by ``work_seed`` and the step's index, so work leaves the other steps' draws alone.
+    """
+
+    def __init__(self, subject: Subject, library: Library, rng: np.random.Generator, work_seed: Sequence[int] = ()):
         self.subject = subject
+        self.work_seed = tuple(work_seed)
         self.library = library
         self.rng = rng
         shake = Shake.draw(rng, _SHAKE_RMS)
@@ -53,8 +61,10 @@ class Worker:
         self._plans: dict[str, Callable[[Step], None]] = {
             "ready": self._ready, "aside": self._aside, "walk": self._walk, "rest": self._rest,
             "calibration-static": self._calibration_static, "calibration-motion": self._calibration_motion,
-            "sg": self._sg, "dg": self._dg, "composed": self._composed,
+            "sg": self._sg, "dg": self._dg, "composed": self._composed, "work": self._work,
         }
+        self._step_rng = rng  # the generator of the step being planned
+        self._step_end = 0.0  # when it is over, s
 
     def perform(self, step: Step, t: float) -> None:
         """Act ``step``, prompted at ``t`` s into the session."""
@@ -65,20 +75,14 @@ class Worker:
                 self.library.gesture(label)  # an unknown label fails here, before the plan changes
             else:
                 self.library.pose(label)
-        start = t + self.subject.draw_reaction(self.rng)
+        self._step_rng = np.random.default_rng([*self.work_seed, _WORK_SALT, step.index]) if step.kind == "work" else self.rng
+        self._step_end = t + step.duration_s
+        start = t + self.subject.draw_reaction(self._step_rng)
         # Still busy with the last step: hurry the transitions (up to 1.5x) to catch up.
         self._hurry = 1.0 + 0.25 * min(self.timeline.release(start) - start, 2.0)
         self._plans[step.kind](step)
 
-    # -- the current end of the plan ------------------------------------------------------
-
-    @property
-    def _now(self) -> float:
-        return self.timeline.last.t1
-
-    @property
-    def _state(self) -> np.ndarray:
-        return self.timeline.last.end
+    # -- poses --------------------------------------------------------------------------
 
     def _pose(self, label: str) -> np.ndarray:
         return self.library.pose(label) + self.subject.pose_offset(label, self.rng)
@@ -117,22 +121,23 @@ class Worker:
             b[GAIN] = gain
             self.timeline.append(Ramp(self._now, self._now + 1.0, self._state, b, "neutral", "static", 0))
 
-    def _turn(self, heading: float) -> None:
+    def _turn(self, heading: float, label: str = "walk") -> None:
         turn = (heading - self._state[_HEADING] + math.pi) % (2 * math.pi) - math.pi
         if abs(turn) > math.radians(1.0):
             b = self._state.copy()
             b[_HEADING] += turn
-            self.timeline.append(Ramp(self._now, self._now + 0.35 + 0.35 * abs(turn), self._state, b, "walk", "dynamic", 0))
+            self.timeline.append(Ramp(self._now, self._now + 0.35 + 0.35 * abs(turn), self._state, b, label, "dynamic", 0))
 
-    def _walk_to(self, xy: np.ndarray, heading: float | None) -> None:
-        """Turn towards ``xy``, walk there, then turn to ``heading`` (if given)."""
+    def _walk_to(self, xy: np.ndarray, heading: float | None, label: str = "walk", swing: float = 1.0) -> None:
+        """Turn towards ``xy``, walk there (arms swinging by ``swing`` of the gait's), then turn to ``heading`` (if given)."""
         way = xy - self._state[[_X, _Y]]
         distance = float(np.hypot(*way))
         if distance > 0.05:
-            self._turn(math.atan2(way[1], way[0]))
-            self.timeline.append(Walk.over(self._now, self._state, distance, self.subject.walk_speed, 0.8, 0.83 * self.subject.height))
+            self._turn(math.atan2(way[1], way[0]), label)
+            self.timeline.append(Walk.over(self._now, self._state, distance, self.subject.walk_speed, 0.8,
+                                           0.83 * self.subject.height, label, swing))
         if heading is not None:
-            self._turn(heading)
+            self._turn(heading, label)
 
     def _station(self) -> tuple[np.ndarray, float]:
         """Where the worker stands this time, and the heading that faces the robot."""
@@ -198,6 +203,10 @@ class Worker:
 
     def _dg(self, step: Step) -> None:
         self._dynamic(step.label, step.repetition, float(self.subject.jitter(self.subject.pause_s, self.rng)))
+
+    def _work(self, step: Step) -> None:
+        Work(self.timeline, self.subject, self.library.neutral, self._step_rng, self._walk_to, step.label, self._step_end).plan()
+        self._neutral = False
 
     def _composed(self, step: Step) -> None:
         dg, sg = step.parts
