@@ -54,15 +54,23 @@ class Work(PlanEnd):
     until: float
 
     def plan(self) -> None:
-        cycle = {"bins": self._bins, "screw": self._screw, "carry": self._carry, "walk": self._walk,
-                 "talk": self._talk, "scratch": self._scratch}[self.label]
+        """Cycles while one fits in the step (about), idle weight shifts while there is time, then an open hold."""
+        cycle, need = {"bins": (self._bins, 3.0), "screw": (self._screw, 4.0), "carry": (self._carry, 9.0),
+                       "walk": (self._walk, 6.5), "talk": (self._talk, 5.0), "scratch": (self._scratch, 6.0)}[self.label]
         if self.label not in ("carry", "walk") and np.hypot(*(self._state[:2] - STATION)) > 0.3:
             self._to_station()
-        while self.until - self._now > 2.5:
+        while self._left > need:
             cycle()
+        while self._left > 2.5:
+            self._relax()
+            self._hold(0.5, 1.5)
         self.timeline.append(Hold(self._now, self._state, self.label, 0))  # open, as every plan ends
 
     # -- building blocks ------------------------------------------------------------------
+
+    @property
+    def _left(self) -> float:
+        return self.until - self._now
 
     def _pose(self, arms: dict[str, Envelope], base: np.ndarray | None = None) -> np.ndarray:
         """A pose drawn from envelopes per side (``right``, ``left``; torso keys apply to the body)."""
@@ -119,7 +127,8 @@ class Work(PlanEnd):
         self._through([start])
         turn = _JOINT[f"{arm}.pronation"]
         poses, intervals = [], []
-        for k in range(int(self.rng.integers(6, 17))):  # half-turns of the wrist, forth and back
+        turns = min(int(self.rng.integers(6, 17)), max(4, int((self._left - 2.0) / 0.35)))
+        for k in range(turns):  # half-turns of the wrist, forth and back
             pose = start.copy()
             pose[turn] += math.radians(self.rng.uniform(30, 50)) * (k % 2 == 0)
             pose[_JOINT[f"{arm}.elbow"]] += math.radians(self.rng.normal(0.0, 2.0))
@@ -130,8 +139,7 @@ class Work(PlanEnd):
 
     def _carry(self) -> None:
         self._relax()
-        remaining = self.until - self._now
-        self.walk_to(self._away(0.8, float(np.clip(remaining / 6.0, 1.0, 2.5))), self.rng.uniform(-math.pi, math.pi), self.label, 1.0)
+        self.walk_to(self._away(0.8, float(np.clip((self._left - 8.0) * 0.4, 1.0, 2.5))), self.rng.uniform(-math.pi, math.pi), self.label, 1.0)
         both = {"right": _BEND, "left": _BEND}
         self._through([self._pose(both, self.neutral)])
         self._hold(0.3, 0.6)
@@ -143,8 +151,7 @@ class Work(PlanEnd):
 
     def _walk(self) -> None:
         self._relax()
-        remaining = self.until - self._now
-        self.walk_to(self._away(0.8, float(np.clip(remaining / 5.0, 1.0, 3.0))), None, self.label, 1.0)
+        self.walk_to(self._away(0.8, float(np.clip((self._left - 5.0) * 0.4, 1.0, 3.0))), None, self.label, 1.0)
         look = self._state[POSE_SLICE].copy()
         look[_JOINT["torso.twist"]] = math.radians(self.rng.uniform(20, 50) * self.rng.choice([-1, 1]))
         self._through([look])
@@ -157,11 +164,12 @@ class Work(PlanEnd):
         self.walk_to(here, facing_robot(here) + math.radians(self.rng.uniform(50, 110) * self.rng.choice([-1, 1])), self.label, 1.0)
         arm, other = self._arm()
         both = self.rng.random() < 0.4
-        phrase = [self._pose({arm: _TALK, other: _TALK if both else _HANDS_DOWN}) for _ in range(int(self.rng.integers(4, 9)))]
+        words = min(int(self.rng.integers(4, 9)), max(2, int((self._left - 4.0) / 0.6)))
+        phrase = [self._pose({arm: _TALK, other: _TALK if both else _HANDS_DOWN}) for _ in range(words)]
         self._through(phrase, list(self.rng.uniform(0.35, 0.8, len(phrase)) / self.subject.speed))
         self._through([self._pose({"right": _HANDS_DOWN, "left": _HANDS_DOWN}, self.neutral)])
         self._hold(0.5, 2.0)
-        if self.until - self._now < 6.0:
+        if self._left < 7.0:
             self.walk_to(here, facing_robot(here), self.label, 1.0)
 
     def _scratch(self) -> None:
