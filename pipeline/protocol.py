@@ -81,7 +81,7 @@ def builtin_protocols() -> list[str]:
 
 
 def load_protocol(spec: str | Path) -> Protocol:
-    """A protocol from a YAML path or a built-in name (full, calibration, gestures, composed, segmentation)."""
+    """A protocol from a YAML path or a built-in name (full, calibration, gestures, composed, segmentation, shift)."""
     return expand(*load(spec, "protocols", "protocol"))
 
 

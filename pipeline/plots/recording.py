@@ -12,7 +12,7 @@ from pipeline.rotations import quat_to_euler
 
 _KIND_COLOURS = {
     "sg": "tab:blue", "dg": "tab:orange", "composed": "tab:purple", "calibration-static": "tab:green",
-    "calibration-motion": "tab:red", "walk": "tab:brown", "ready": "tab:gray",
+    "calibration-motion": "tab:red", "walk": "tab:brown", "ready": "tab:gray", "work": "tab:olive",
 }
 
 
