@@ -268,6 +268,18 @@ def write(ds: Dataset, path: str | Path) -> Path:
     return write_atomic(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
 
 
+#: What ``load`` checks of a dataset's metadata (its users read these keys); spec and layout are
+#: checked where they are parsed, and UC2017's imported features have neither.
+_META_FIELDS: dict[str, Callable[[Any], bool]] = {
+    "kind": lambda v: v in ("sg", "dg"),
+    "feature_names": lambda v: isinstance(v, list) and bool(v) and all(isinstance(n, str) for n in v),
+    "mode": lambda v: isinstance(v, str),
+    "eta": lambda v: isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 100_000,
+    "spec": lambda v: v is None or isinstance(v, dict),
+    "layout": lambda v: v is None or isinstance(v, dict),
+}
+
+
 def load(path: str | Path) -> Dataset:
     """A dataset written by ``write``; anything else is refused with one line."""
     import pyarrow as pa
@@ -288,7 +300,16 @@ def load(path: str | Path) -> Dataset:
         raise UserError(f"{path}: its '{METADATA_KEY.decode()}' metadata is not a mapping")
     if meta.get("schema_version") != SCHEMA_VERSION:
         raise UserError(f"{path}: dataset schema {meta.get('schema_version')!r}, this hri reads {SCHEMA_VERSION}; rebuild it")
-    names = tuple(meta["feature_names"])
-    x = np.asarray(table.column("x").combine_chunks().flatten(), dtype=np.float64).reshape(table.num_rows, len(names))
+    bad = [key for key, ok in _META_FIELDS.items() if not ok(meta.get(key))]
+    if bad:
+        raise UserError(f"{path}: its '{METADATA_KEY.decode()}' metadata has no valid {', '.join(bad)}; rebuild it")
+    names, kind = meta["feature_names"], meta["kind"]
+    missing = {"subject", "label"} - set(table.column_names)
+    if missing:
+        raise UserError(f"{path}: no {' or '.join(sorted(missing))} column; rebuild it")
+    try:
+        x = np.asarray(table.column("x").combine_chunks().flatten(), dtype=np.float64).reshape(table.num_rows, len(names))
+    except (ValueError, TypeError, pa.ArrowException):
+        raise UserError(f"{path}: its 'x' column does not hold {len(names)} numbers a row; rebuild it") from None
     cols = {k: table.column(k).to_pylist() for k in table.column_names if k != "x"}
-    return Dataset(meta["kind"], names, x, cols, meta)
+    return Dataset(kind, tuple(names), x, cols, meta)

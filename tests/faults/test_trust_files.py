@@ -329,3 +329,27 @@ def test_a_timedelta_time_column_is_read_as_seconds_and_said(tmp_path):
     stamps = read_recording(tmp_path / "out.mcap").imu["wrist"].stamp_ns
     assert np.array_equal(np.diff(stamps), np.full(49, 20_000_000)) and stamps[4] == 80_000_000
     assert said == ["converted time: durations (timedelta64[ms]) read as seconds"], said
+
+
+@pytest.mark.parametrize("meta, x_width", [
+    ({"schema_version": 1}, 2),  # valid JSON, no kind or feature names
+    ({"schema_version": 1, "kind": "sg", "feature_names": "f0,f1"}, 2),  # names a string
+    ({"schema_version": 1, "kind": "xx", "feature_names": ["f0", "f1"]}, 2),  # an unknown kind
+    ({"schema_version": 1, "kind": "sg", "feature_names": ["f0", "f1"]}, 2),  # no mode or eta (info reads them)
+    ({"schema_version": 1, "kind": "sg", "feature_names": ["f0", "f1"], "mode": "motion", "eta": 10**400}, 2),
+    ({"schema_version": 1, "kind": "sg", "feature_names": ["f0", "f1", "f2"], "mode": "motion", "eta": 0}, 2),  # 3 of 2
+], ids=["no-fields", "names-a-string", "unknown-kind", "no-mode", "huge-eta", "width"])
+def test_a_dataset_with_crafted_metadata_is_one_line(tmp_path, meta, x_width):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from pipeline.datasets import METADATA_KEY
+
+    x = pa.FixedSizeListArray.from_arrays(pa.array(np.zeros(2 * x_width)), x_width)
+    table = pa.table({"x": x, "label": ["SG1", "SG2"], "subject": ["A", "A"]})
+    path = tmp_path / "artifacts/datasets/sg.parquet"
+    path.parent.mkdir(parents=True)
+    pq.write_table(table.replace_schema_metadata({METADATA_KEY: json.dumps(meta).encode()}), path)
+    code, out, err = invoke_hri("dataset", "info", cwd=tmp_path)
+    assert code == 1 and err.startswith(f"hri: error: {path.relative_to(tmp_path)}") and err.count("\n") == 1, err
+    assert "rebuild it" in err
