@@ -332,7 +332,7 @@ def test_deploy_command_writes_transcript_recording_and_refuses_bad_input(deploy
     rec = read_recording(recorded)
     kinds = {a.kind for a in rec.annotations}
     assert {"live-gesture", "live-transition", "live-robot"} <= kinds and len(rec.imu["torso"]) > 1000
-    files = lambda: sorted(p for p in deploy_workspace.rglob("*") if p.is_file())  # noqa: E731
+    files = lambda: sorted(deploy_workspace.rglob("*"))  # noqa: E731  (files and folders)
     before = files()
     for args, needle in [(("--robot", "kst://127.0.0.1:1", "--allow-unsigned", "--record"), "unreachable"),  # unsigned bundle
                          (("--robot", "teleport", "--allow-unsigned"), "unknown robot"),  # not sim or dry: treated as real
@@ -341,7 +341,7 @@ def test_deploy_command_writes_transcript_recording_and_refuses_bad_input(deploy
                          (("--source", f"replay:{partial_file.path}"), "trained on layout 'technaid-5'")]:
         code, _, err = invoke_hri("deploy", "--screen", "none", "--duration", "1", *args, cwd=deploy_workspace)
         assert code == 1 and needle in err and "Traceback" not in err, err
-        assert files() == before, args  # a run that never began leaves no transcript, summary or recording
+        assert files() == before, args  # a run that never began leaves no transcript, summary, recording or folder
 
 
 def test_the_screen_follows_the_prtm_in_chromium(deploy_workspace, tmp_path):

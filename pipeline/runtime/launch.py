@@ -12,6 +12,7 @@ closed and ``<transcript>.summary.json`` gets the run's latencies.
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -160,6 +161,7 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
     view = _screen(o.screen, o.screen_port)
     if o.snapshot is not None and not hasattr(bot, "snapshot"):
         raise UserError("--snapshot needs --robot sim")
+    made = [d for d in (*log_path.parents, *(ws.subject_folder(who) / "x").parents) if not d.exists()]  # deepest first
     log_path.parent.mkdir(parents=True, exist_ok=True)
     target, writer = _recording(ws, o, who, b, src, live) if o.record else (None, None)
     config = DeployConfig(RecognizerConfig(zone_m=o.zone), max_s=o.duration)
@@ -188,7 +190,10 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
                 write_new(log_path.with_suffix(".summary.json"),
                           lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n"), "--log")
             else:  # a run that never began (the robot unreachable, ...) leaves nothing behind: it made these, empty
-                for made in (log_path, target):
-                    if made is not None:
-                        made.unlink(missing_ok=True)
+                for path in (log_path, target):
+                    if path is not None:
+                        path.unlink(missing_ok=True)
+                for folder in made:
+                    with contextlib.suppress(OSError):  # one another process has filled meanwhile stays
+                        folder.rmdir()
     return DeployResult(summary, log_path, interrupted, target)
