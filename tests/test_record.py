@@ -18,9 +18,10 @@ def _source_recording(path, seconds=30.0):
     return write_recording(path, "technaid-5", seconds=seconds, seed=1, annotations=False).path
 
 
-def _protocol(path, reps=3):
+def _protocol(path, reps=3, step_s=1.0, ready_s=5.0):
     path.write_text(yaml.safe_dump({"name": "short", "seed": 1, "sections": [
-        {"gestures": {"labels": ["SG1", "DG1"], "repetitions": reps, "sg_s": 1.0, "dg_s": 1.0, "rest_s": 0.5}}]}))
+        {"gestures": {"labels": ["SG1", "DG1"], "repetitions": reps, "sg_s": step_s, "dg_s": step_s, "rest_s": 0.5,
+                      "ready_s": ready_s}}]}))
     return path
 
 
@@ -55,11 +56,11 @@ def test_replay_source_records_the_protocol_with_an_annotation_per_step(tmp_path
 
 
 def test_sigint_closes_the_file_with_everything_and_resume_continues(tmp_path):
-    src = _source_recording(tmp_path / "src.mcap")
-    proto = _protocol(tmp_path / "p.yaml", reps=6)
+    src = _source_recording(tmp_path / "src.mcap", seconds=60.0)
+    proto = _protocol(tmp_path / "p.yaml", reps=2, step_s=12.0, ready_s=1.0)  # 1 + 2 x 4 steps, 51 s
     p = _hri("record", "-s", "R2", "--source", f"replay:{src}", "-p", str(proto), "--realtime", cwd=tmp_path)
     _wait_recording(p, tmp_path / "recordings" / "R2")
-    time.sleep(4.0)  # of recording in real time: past the first step
+    time.sleep(4.0)  # of recording in real time: past the 1 s first step, well inside the 12 s second
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=30)
     assert p.returncode == 130, err
@@ -67,7 +68,7 @@ def test_sigint_closes_the_file_with_everything_and_resume_continues(tmp_path):
     first = tmp_path / out.strip().splitlines()[-1]
     rec = read_recording(first)  # strict: closed cleanly
     done = sum(a.kind in STEP_KINDS for a in rec.annotations)
-    assert 1 <= done < 1 + 6 * 4
+    assert 1 <= done < 1 + 2 * 4
     # frames up to the moment of the signal are kept, not only the completed steps
     last_step_end = max(a.stop_ns for a in rec.annotations)
     assert rec.imu["torso"].stamp_ns[-1] > last_step_end
@@ -78,7 +79,7 @@ def test_sigint_closes_the_file_with_everything_and_resume_continues(tmp_path):
     assert second != first and first.exists()
     rec2 = read_recording(second)
     assert int(rec2.session["first_step"]) == done
-    assert done + sum(a.kind in STEP_KINDS for a in rec2.annotations) == 1 + 6 * 4
+    assert done + sum(a.kind in STEP_KINDS for a in rec2.annotations) == 1 + 2 * 4
 
 
 def test_sigterm_also_closes_cleanly(tmp_path):
