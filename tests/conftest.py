@@ -78,6 +78,19 @@ def invoke_hri(*args: str | os.PathLike, cwd: str | os.PathLike | None = None,
     return code, out.getvalue(), err.getvalue()
 
 
+def wait_until(condition: Callable[[], bool], timeout_s: float = 3.0) -> bool:
+    """Poll ``condition()`` (another thread's doing: a server's, a fake robot's) until it holds or
+    ``timeout_s`` passes; whether it came true."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.002)
+    return True
+
+
 @pytest.fixture(scope="session")
 def technaid_file(tmp_path_factory) -> Written:
     """A 10-second technaid-5 session (with UWB and annotations), written once per run."""

@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import wait_until
 from fake_kst import FakeKstServer, java_double, java_parse_double
 from pipeline.runtime.robots.sim import MAX_SPEED
 
@@ -84,15 +85,6 @@ def refused(port: int) -> bool:
     return False
 
 
-def wait_for(condition, timeout: float = 3.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.005)
-    return True
-
-
 @pytest.fixture
 def fake():
     with FakeKstServer() as server:
@@ -143,7 +135,7 @@ def test_reader_commands_answer_during_a_ptp_and_main_loop_lines_are_lost(fake, 
     assert client.ask("jRelVel_0.5_") == "done"
     assert client.ask(jp("jp_", target)) == "done"
     assert client.ask("doPTPinJS") == "done"
-    assert wait_for(lambda: fake.mode == "ptp")
+    assert wait_until(lambda: fake.mode == "ptp")
     client.send("jRelVel_0.2_")  # main loop: blocked in the PTP
     assert numbers(client.ask("getJointsPositions"))[0] < 0.3  # the reader answers, mid-motion
     client.send("handGuiding")
@@ -182,10 +174,10 @@ def test_a_ptp_without_jrelvel_is_refused_with_nak(fake, client):
 
 def test_the_servo_loop_follows_jf_targets_within_the_speed_limits_and_holds(fake, client):
     assert client.ask("startDirectServoJoints") == "done"
-    assert wait_for(lambda: fake.mode == "servo")
+    assert wait_until(lambda: fake.mode == "servo")
     target = (0.25, -0.2, 0.0, 0.3, 0.0, 0.0, 0.1)
     client.send(jp("jf_", target))  # no reply in the fast mode
-    assert wait_for(lambda: max(abs(a - b) for a, b in zip(fake.joints, target)) < 1e-3)
+    assert wait_until(lambda: max(abs(a - b) for a, b in zip(fake.joints, target)) < 1e-3)
     time.sleep(0.2)
     assert fake.joints == pytest.approx(target, abs=1e-3) and fake.mode == "servo"
     for (t0, q0), (t1, q1) in zip(fake.trajectory, fake.trajectory[1:]):
@@ -193,7 +185,7 @@ def test_the_servo_loop_follows_jf_targets_within_the_speed_limits_and_holds(fak
             assert abs(b - a) <= speed * (t1 - t0) + 1e-12
     assert client.line(0.05) is None
     assert client.ask("stopDirectServoJoints") == "done"
-    assert wait_for(lambda: fake.mode == "idle")
+    assert wait_until(lambda: fake.mode == "idle")
     client.send(jp("jf_", (0.0,) * 7))
     moved = fake.last_moved()
     time.sleep(0.1)
@@ -231,17 +223,17 @@ def test_a_fault_ends_a_ptp_with_nak_and_the_servo_loop_silently(fake, client):
     assert client.ask("jRelVel_0.1_") == "done"
     assert client.ask(jp("jp_", (1.0,) + (0.0,) * 6)) == "done"
     assert client.ask("doPTPinJS") == "done"
-    assert wait_for(lambda: fake.joints[0] > 0.01)
+    assert wait_until(lambda: fake.joints[0] > 0.01)
     fake.fault()
     assert client.line() == "nak"
     stopped = fake.joints
     assert 0 < stopped[0] < 1.0 and fake.mode == "idle"
     assert client.ask("startDirectServoJoints") == "done"
-    assert wait_for(lambda: fake.mode == "servo")
+    assert wait_until(lambda: fake.mode == "servo")
     client.send(jp("jf_", (0.0,) * 7))
-    assert wait_for(lambda: fake.joints[0] < stopped[0])
+    assert wait_until(lambda: fake.joints[0] < stopped[0])
     fake.fault()
-    assert wait_for(lambda: fake.mode == "idle")
+    assert wait_until(lambda: fake.mode == "idle")
     assert client.line(QUIET_S) is None  # nothing said
     assert fake.joints[0] > 0.0
 
@@ -265,13 +257,13 @@ def test_a_dropped_link_leaves_the_app_listening_but_deaf(fake, client):
 def test_after_end_the_app_ends_and_connects_are_refused(fake, client):
     client.send("end")
     assert client.closed_by_server()
-    assert wait_for(lambda: fake.ended)
+    assert wait_until(lambda: fake.ended)
     assert refused(fake.port)
 
 
 def test_any_line_starting_with_end_ends_the_app(fake, client):
     client.send("endHandGuiding")
-    assert wait_for(lambda: fake.ended)
+    assert wait_until(lambda: fake.ended)
     assert refused(fake.port)
 
 
@@ -318,7 +310,7 @@ def test_a_malformed_number_kills_the_reader(fake, client):
 
 def test_an_accept_timeout_ends_the_app():
     with FakeKstServer(accept_timeout_s=0.2) as fake:
-        assert wait_for(lambda: fake.ended)
+        assert wait_until(lambda: fake.ended)
         assert refused(fake.port) and fake.connections == 0
 
 

@@ -22,6 +22,7 @@ import pytest
 
 pytestmark = pytest.mark.faults
 
+from conftest import wait_until  # noqa: E402
 from fake_kst import FakeKstServer  # noqa: E402
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
@@ -94,13 +95,6 @@ def _readers() -> int:
     return sum(t.name == "kst reader" for t in threading.enumerate())
 
 
-def _until(condition, seconds: float = 2.0) -> bool:
-    deadline = time.monotonic() + seconds
-    while not condition() and time.monotonic() < deadline:
-        time.sleep(0.002)
-    return condition()
-
-
 def _one_line(error: str | None) -> str:
     assert error is not None and "\n" not in error and len(error) < 200, error
     return error
@@ -128,7 +122,7 @@ def test_a_flood_after_the_ptp_ack_fails_the_robot_within_100_ms_and_no_update_w
         assert _one_line(state.error).startswith(error) and RESTART in state.error and not state.connected
         assert fake.received.count("doPTPinJS") == 1 and robot.sent[-1] == "end"  # no segment after it; the app ended
         robot.disconnect()
-    assert _until(lambda: _readers() == readers)  # the link's reader thread has ended
+    assert wait_until(lambda: _readers() == readers)  # the link's reader thread has ended
 
 
 def test_a_flood_while_streaming_holds_the_arm_within_100_ms():
@@ -144,7 +138,7 @@ def test_a_flood_while_streaming_holds_the_arm_within_100_ms():
         assert failed is not None and failed - fake.flood_at <= SAFE_S and slowest < UPDATE_S
         assert _one_line(robot.state().error).startswith(f"link lost (a reply longer than {MAX_REPLY} bytes")
         assert robot.sent[-3].startswith("jf_") and robot.sent[-2:] == ["stopDirectServoJoints", "end"]  # held, then ended
-        assert _until(lambda: fake.mode == "idle") and fake.last_moved() - fake.flood_at <= SAFE_S + 0.005
+        assert wait_until(lambda: fake.mode == "idle") and fake.last_moved() - fake.flood_at <= SAFE_S + 0.005
         robot.disconnect()
 
 
@@ -224,7 +218,7 @@ def test_the_link_gives_whole_lines_until_the_first_bound_broken_and_names_it(li
             theirs.shutdown(socket.SHUT_WR)
         except (TimeoutError, BrokenPipeError):  # the reader stopped at a bound
             assert broken is not None
-        assert _until(lambda: link.fault is not None)
+        assert wait_until(lambda: link.fault is not None)
         kept = lines if broken is None else lines[:broken]
         assert link.lines() == [s for s in (line.decode("ascii", "replace").strip() for line in kept) if s]
         assert link.fault == (CLOSED if broken is None else TOO_LONG if len(lines[broken]) > MAX_REPLY else TOO_MANY)

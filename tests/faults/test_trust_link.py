@@ -22,7 +22,7 @@ import pytest
 
 pytestmark = pytest.mark.faults
 
-from conftest import run_scenario  # noqa: E402
+from conftest import run_scenario, wait_until  # noqa: E402
 from prtm_peer import closed, connect  # noqa: E402
 
 from pipeline.runtime.deploy import DeployConfig  # noqa: E402
@@ -121,16 +121,6 @@ def test_a_malformed_line_closes_its_connection_after_an_error_reply(bad):
 
 # -- the servers: a connection cap, idle timeouts, an accept loop that survives -------------------
 
-def _until(condition, timeout_s: float = 2.0) -> bool:
-    """Wait for ``condition()`` (a server thread's doing), polling; whether it came true."""
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.005)
-    return True
-
-
 def _served(server: PrtmServer) -> bool:
     """A new connection to ``server`` gets its gesture acknowledged."""
     raw, reader = connect(server)
@@ -177,7 +167,7 @@ def test_the_prtm_socket_caps_its_connections_and_frees_a_slot_when_one_ends():
         for raw, reader in held:
             reader.close()
             raw.close()
-        assert _until(lambda: server._server.active == 0) and _served(server)
+        assert wait_until(lambda: server._server.active == 0) and _served(server)
     finally:
         server.close()
 
@@ -198,7 +188,7 @@ def test_an_idle_connection_is_closed_and_its_thread_is_not_kept(monkeypatch):
             with raw, reader:
                 began = time.monotonic()
                 assert closed(reader) and time.monotonic() - began >= 0.05
-        assert _until(lambda: server._server.active == 0) and len(threads) == 2
+        assert wait_until(lambda: server._server.active == 0) and len(threads) == 2
         gc.collect()
         assert [t() for t in threads] == [None, None]  # nobody holds a finished connection's thread
     finally:
@@ -222,12 +212,12 @@ def test_the_screen_caps_its_connections_times_idle_ones_out_and_survives_a_thre
     with Screen(max_connections=2, idle_s=0.2).start() as screen:
         screen.update({"robot": "idle at home"})
         idle = [socket.create_connection(("127.0.0.1", screen.port), timeout=2) for _ in range(2)]
-        assert _until(lambda: screen._server.active == 2)
+        assert wait_until(lambda: screen._server.active == 2)
         assert _get(screen) is None and screen._server.refused == 1  # over the cap: closed unanswered
         for sock in idle:  # the idle ones are closed by the screen, not by their clients
             assert sock.recv(1) == b""
             sock.close()
-        assert _until(lambda: screen._server.active == 0)
+        assert wait_until(lambda: screen._server.active == 0)
         status, body = _get(screen)
         assert status == 200 and json.loads(body)["robot"] == "idle at home"
         failed = _fail_one_thread_start(monkeypatch)
