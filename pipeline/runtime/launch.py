@@ -161,7 +161,8 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
     view = _screen(o.screen, o.screen_port)
     if o.snapshot is not None and not hasattr(bot, "snapshot"):
         raise UserError("--snapshot needs --robot sim")
-    made = [d for d in (*log_path.parents, *(ws.subject_folder(who) / "x").parents) if not d.exists()]  # deepest first
+    folder = ws.subject_folder(who)
+    made = [d for d in (*log_path.parents, folder, *folder.parents) if not d.exists()]  # deepest first
     log_path.parent.mkdir(parents=True, exist_ok=True)
     target, writer = _recording(ws, o, who, b, src, live) if o.record else (None, None)
     config = DeployConfig(RecognizerConfig(zone_m=o.zone), max_s=o.duration)
