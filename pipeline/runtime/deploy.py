@@ -33,7 +33,7 @@ from pipeline.bundle.load import Bundle
 from pipeline.frames import Annotation, Batch
 from pipeline.runtime.link import GestureClient, PrtmLink
 from pipeline.runtime.prtm import Prtm
-from pipeline.runtime.recognizer import Gesture, Recognizer, RecognizerConfig
+from pipeline.runtime.recognizer import Gesture, Recognizer, RecognizerConfig, live_config
 from pipeline.runtime.robots.base import Robot, RobotError, RobotState
 from pipeline.runtime.safety import DeviceClock, FrameWatchdog, newest_stamp
 from pipeline.runtime.ssm import SpeedSeparation, SsmConfig, link_speed
@@ -96,8 +96,6 @@ class Runtime:
         self.snapshot = snapshot
         self.mapping = mapping
         self.prtm = Prtm(tasks, mapping, sequence_mode)
-        immediate = tuple(mapping.commands[c] for c in ("stop",) if "+" not in mapping.commands[c])
-        self.recognizer_config = RecognizerConfig(**{**vars(config.recognizer), "immediate": immediate})
         self.thresholds, self.w, self.k_s = thresholds, w, k_s
         self.ssm = SpeedSeparation(config.ssm)
         self._fixes: list[tuple[float, np.ndarray]] = []  # the UWB fixes of the monitor's window: runtime time, x y
@@ -123,6 +121,7 @@ class Runtime:
         self.source.connect()
         self.bundle.check_layout(self.source.layout.to_dict(), self.source_name)
         self.mapping.check({k: list(v) for k, v in self.bundle.labels.items()})
+        self.recognizer_config = live_config(self.config.recognizer, self.mapping, self.source.has_uwb)
         self.recognizer = Recognizer(self.bundle, self.source.layout, self.thresholds, self.w, self.k_s, self.recognizer_config)
         self.robot.connect()
         mode = self.robot.state().extra.get("mode")
@@ -152,6 +151,8 @@ class Runtime:
     @property
     def finished(self) -> bool:
         if self.config.max_s is not None and self.now >= self.config.max_s:
+            return True
+        if getattr(self.source, "exhausted", False):  # a replay ends with its recording
             return True
         return self.script is not None and self.script.done and self.now >= self.script.ready_at + self.config.linger_s
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +46,7 @@ from pipeline.features.static import sg_vector
 from pipeline.frames import Batch, ImuBatch, UwbBatch
 from pipeline.layout import Layout
 from pipeline.recording.reader import Recording
+from pipeline.runtime.tasks import Mapping
 from pipeline.segmentation.features import SiteFeatures, feature_names
 from pipeline.segmentation.motion import OnlineMotion
 
@@ -67,6 +68,15 @@ class RecognizerConfig:
     zone_m: float = 1.0
     buffer_s: float = 15.0
     immediate: tuple[str, ...] = ()
+
+
+def live_config(config: RecognizerConfig, mapping: Mapping, has_uwb: bool) -> RecognizerConfig:
+    """The gates a live run uses: the mapping's Stop (an SG) is ``immediate``; a source without
+    a UWB tag has no zone gate (``zone_m = inf``; the robot still moves only with fixes, see
+    :mod:`pipeline.runtime.ssm`). ``hri deploy`` and ``hri eval stream`` both build it here."""
+    stop = mapping.commands.get("stop", "")
+    immediate = (stop,) if stop and "+" not in stop else ()
+    return replace(config, immediate=immediate, zone_m=config.zone_m if has_uwb else math.inf)
 
 
 @dataclass(frozen=True)

@@ -55,6 +55,7 @@ class SimSource:
         if self.layout.site_names != SITES:
             raise ValueError(f"the technaid-5 sites {self.layout.site_names} differ from the body's {SITES}")
         self.name = f"sim:{subject}"
+        self.has_uwb = True
         self.subject = person
         self.realtime = realtime
         self.start_ns = int(start_ns)

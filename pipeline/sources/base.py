@@ -32,6 +32,8 @@ class Source(Protocol):
     layout: Layout
     #: Short description for the session metadata, e.g. ``sim:C`` or ``replay:path``.
     name: str
+    #: Whether UWB fixes come with the frames (the zone gate needs them; see ``live_config``).
+    has_uwb: bool
 
     def connect(self) -> None:
         """Open the device or file; raise ``UserError`` with one clear line if it can't."""

@@ -392,6 +392,8 @@ class WithUwb:
     The IMU source must run on the host clock (a live device), as the fixes do.
     """
 
+    has_uwb = True
+
     def __init__(self, imu_source: Source, uwb: KioReader) -> None:
         self.imu_source = imu_source
         self.uwb = uwb

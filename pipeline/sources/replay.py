@@ -44,6 +44,11 @@ class ReplaySource:
             self._ann = [a for a in self._rec.annotations if a.kind in TRUTH_KINDS]
 
     @property
+    def has_uwb(self) -> bool:
+        """A recording with no fix at all (an imported dataset) has no tag."""
+        return len(self.recording.uwb) > 0
+
+    @property
     def exhausted(self) -> bool:
         return self._now >= self.recording.stop_ns
 

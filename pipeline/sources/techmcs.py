@@ -133,6 +133,7 @@ class TechMcsSource:
     ) -> None:
         self.layout = layout if layout is not None else load_layout("technaid-5")
         self.name = f"techmcs:{port}"
+        self.has_uwb = False  # the tag comes with --uwb (kio.WithUwb)
         self.driver = driver
         self.port = port
         self.poll_s = poll_s

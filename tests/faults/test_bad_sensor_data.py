@@ -382,7 +382,7 @@ class StallingSource:
 
     def __init__(self, realtime: bool):
         self.inner, self.realtime, self.silent = SimSource("A", seed=0), realtime, False
-        self.layout, self.name = self.inner.layout, self.inner.name
+        self.layout, self.name, self.has_uwb = self.inner.layout, self.inner.name, True
 
     def connect(self) -> None:
         self.inner.connect()

@@ -67,7 +67,7 @@ class Cell:
 
     def __init__(self) -> None:
         self.inner = SimSource("A", seed=0)
-        self.layout, self.name = self.inner.layout, "cell"
+        self.layout, self.name, self.has_uwb = self.inner.layout, "cell", True
         self.xy: tuple[float, float] | None = FAR
         self.batch: list[tuple[float, float]] = []
         self.shift_ns, self.rate = 0, 1.0
