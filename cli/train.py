@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import typer
 
 from cli.common import console, echo, params, progress, subject_list, workspace
@@ -114,5 +116,49 @@ def eval_cmd(
             result = classification.table2(found, train_subjects, tested, params=params_, baselines=baselines,
                                            composed=composed, on_progress=tick, methods=chosen)
     text, md = write_reports(result, ws.artifacts / "reports", leave_subject_out)
+    echo(text)
+    echo(md)
+
+
+def eval_stream(
+    recordings: list[Path] = typer.Argument(None, help="Recordings to replay (default: every recording in the workspace)."),
+    bundle: Path | None = typer.Option(None, "--bundle", help="The bundle to run (default: the highest version in artifacts/bundles)."),
+    leave_subject_out: bool = typer.Option(False, "--leave-subject-out", help="Replay each subject on a calibration and bundle "
+                                           "made without that subject (the workspace's datasets and params.yaml's recipe)."),
+    gestures: str = typer.Option("default", "--gestures", help="Command-to-gesture mapping, as hri deploy takes it (its Stop is recognised while held)."),
+    order: str | None = typer.Option(None, "--order", help="For recordings without prompted steps: the gestures each performs, in order, "
+                                     "e.g. G1,G2,G3 (default: the order of an order-labelled DG dataset in the workspace)."),
+    calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds (default: the bundle's)."),
+    zone: float = typer.Option(1.0, "--zone", help="Interaction zone radius, m, as hri deploy (inf: no gate; no gate either for recordings without UWB)."),
+    tolerance: float = typer.Option(0.5, "--tolerance", min=0.0, help="A hit's block may lie this many seconds outside the truth block."),
+    timelines: bool = typer.Option(True, "--timelines/--no-timelines", help="A PNG per recording: truth against emitted gestures."),
+) -> None:
+    """Gestures from the stream: replay recordings through the live recognizer and score its events.
+
+    The frames go in deploy's 40 ms batches through the same recognizer hri deploy builds.
+    Simulated sessions are scored on their prompted steps (a hit: the right label, its block
+    within --tolerance of the truth block) and their work stretches (false activations per
+    hour); recordings of gestures in a known order (EAAI) by aligning the emitted labels with
+    the order (edit distance). Reports precision, recall, F1, recordings recognised exactly,
+    false activations per hour and latency (end of motion to event, p50 and p99), per subject
+    with 95 % Wilson intervals. Writes artifacts/reports/stream.{md,json}, stream-metrics.json
+    and stream/<subject>-<recording>.png (stream-loso* with --leave-subject-out).
+
+    Example: hri eval stream recordings/C/shift.mcap
+    Example: hri eval stream --leave-subject-out
+    """
+    from pipeline.evaluation.heldout import Recipe
+    from pipeline.evaluation.streamrun import StreamRun, StreamSetup, run
+    from pipeline.runtime.recognizer import RecognizerConfig
+    from pipeline.runtime.tasks import load_mapping
+
+    p = params()
+    setup = StreamSetup(load_mapping(gestures), RecognizerConfig(zone_m=zone), tuple(x for x in (order or "").split(",") if x),
+                        tolerance, calibration)
+    recipe = Recipe(p.get("export.model"), train_params(None, None), p.get("dataset.calibration")) if leave_subject_out else None
+    with progress(transient=True) as bar:
+        task = bar.add_task("stream", total=len(recordings) if recordings else None)
+        text, md = run(workspace(), StreamRun(tuple(recordings or ()), bundle, setup, recipe, timelines),
+                       lambda what: bar.update(task, description=what, advance=1))
     echo(text)
     echo(md)

@@ -36,3 +36,43 @@ def write_reports(result: dict[str, Any], folder: Path, leave_subject_out: bool)
             write_json(f"{stem}.json", [r for c in cells for r in report.confusion_records_from_matrix(c["confusion"], c["labels"])])
             save_figure(report.confusion_figure(panels, cells[0]["labels"], f"{report.row_name(kind, method)} per tested subject"), f"{stem}.png")
     return text, md
+
+
+def stream_metrics(summary: dict[str, Any]) -> dict[str, float]:
+    """The DVC metrics of a stream evaluation: the pooled figures, flat."""
+    pooled = summary["pooled"]
+    return {key: value for key, value in _flat(pooled, "stream").items() if isinstance(value, (int, float))}
+
+
+def _flat(data: dict[str, Any], prefix: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            out |= _flat(value, f"{prefix}.{key}")
+        elif not isinstance(value, (list, tuple)):
+            out[f"{prefix}.{key}"] = value
+    return out
+
+
+def write_stream_reports(result: dict[str, Any], scored: list[Any], folder: Path, leave_subject_out: bool,
+                         timelines: bool = True) -> tuple[str, Path]:
+    """``stream[-loso].{md,json}``, ``stream-metrics[-loso].json`` and, with ``timelines``, one
+    PNG per recording in ``stream[-loso]/``; the Markdown report's text and path."""
+    from pipeline.evaluation import stream
+    from pipeline.plots.stream import plot_timeline
+
+    name = "stream-loso" if leave_subject_out else "stream"
+    mode = ("each subject on a bundle and calibration made without that subject" if leave_subject_out
+            else f"bundle {result['recordings'][0]['bundle']}" if result["recordings"] else "")
+    notes = [f"{len(result['recordings'])} recordings replayed through the live recognizer in 40 ms batches; {mode}.",
+             f"A hit is the right label emitted with its block within ±{result['tolerance_s']:g} s of the truth block."]
+    text = stream.markdown(result["summary"], "Gestures from the stream", notes)
+    md = write_atomic(folder / f"{name}.md", lambda tmp: tmp.write_text(text))
+    write_json(folder / f"{name}.json", result)
+    write_json(folder / ("stream-metrics-loso.json" if leave_subject_out else "stream-metrics.json"), stream_metrics(result["summary"]))
+    if timelines:
+        for s in scored:
+            rec = s.replayed.recording
+            plot_timeline(s.truth, s.replayed.gestures, s.score, s.work, folder / name / f"{rec.subject}-{rec.path.stem}.png",
+                          f"{rec.subject} {rec.path.name}", rec.start_ns)
+    return text, md

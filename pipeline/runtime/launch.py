@@ -65,19 +65,6 @@ class DeployResult:
     recording: Path | None
 
 
-def _segmentation(bundle: Bundle, path: Path, calibration: Path | None) -> tuple[dict[str, float], int, float]:
-    """Thresholds, w and k_s: the given calibration's, else the bundle's."""
-    seg = bundle.manifest.get("segmentation", {})
-    if calibration:
-        from pipeline.segmentation.store import load_calibration
-
-        cal = load_calibration(calibration)
-        return dict(zip(cal.features, cal.thresholds)), cal.params.w, cal.params.k_s
-    if seg.get("thresholds"):
-        return seg["thresholds"], seg["w"], seg["k_s"]
-    raise UserError(f"{path} ships no segmentation thresholds: give --calibration artifacts/calibration/<subject>.json")
-
-
 def _speaker(speech: str, live: bool):
     from pipeline.speech import Speaker
 
@@ -134,7 +121,7 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
     from pipeline.bundle.load import newest as newest_bundle
     from pipeline.runtime import load_bundle
     from pipeline.runtime.deploy import DeployConfig, Runtime
-    from pipeline.runtime.recognizer import RecognizerConfig
+    from pipeline.runtime.recognizer import RecognizerConfig, segmentation_for
     from pipeline.runtime.robots import open_robot
     from pipeline.runtime.script import ScriptRunner, load_script
     from pipeline.runtime.tasks import load_mapping, load_tasks
@@ -149,7 +136,7 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
         raise UserError("--script drives the simulated worker: use it with --source sim")
     who = check_subject(o.subject or (worker.subject if worker else "A"))
     live = o.realtime if o.realtime is not None else worker is None
-    thresholds, w, k_s = _segmentation(b, path, o.calibration)
+    thresholds, w, k_s = segmentation_for(b, o.calibration)
     task_tree, mapping = load_tasks(o.tasks), load_mapping(o.gestures)
     if o.source == "cell":
         raise UserError("--source cell: name the IMU hub's port, --source techmcs:PORT --driver package.module:Class, "

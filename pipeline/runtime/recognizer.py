@@ -79,6 +79,19 @@ def live_config(config: RecognizerConfig, mapping: Mapping, has_uwb: bool) -> Re
     return replace(config, immediate=immediate, zone_m=config.zone_m if has_uwb else math.inf)
 
 
+def segmentation_for(bundle: Bundle, calibration: Path | None = None) -> tuple[dict[str, float], int, float]:
+    """Thresholds, w and k_s of live segmentation: the given calibration's, else the bundle's."""
+    if calibration:
+        from pipeline.segmentation.store import load_calibration
+
+        cal = load_calibration(calibration)
+        return dict(zip(cal.features, cal.thresholds)), cal.params.w, cal.params.k_s
+    seg = bundle.manifest.get("segmentation", {})
+    if seg.get("thresholds"):
+        return seg["thresholds"], seg["w"], seg["k_s"]
+    raise UserError(f"{bundle.source} ships no segmentation thresholds: give --calibration artifacts/calibration/<subject>.json")
+
+
 @dataclass(frozen=True)
 class Gesture:
     """A recognised gesture: ``label`` SGn, DGn or DGn+SGm, its block span and when it was known."""

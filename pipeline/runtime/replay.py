@@ -30,10 +30,11 @@ class Replayed:
     config: RecognizerConfig
 
 
-def replay(path: str | Path, bundle: Bundle, thresholds: dict[str, float], w: int, k_s: float, mapping: Mapping,
-           config: RecognizerConfig = RecognizerConfig(), frame_s: float = FRAME_S) -> Replayed:
-    """Every gesture the live recognizer emits on ``path``, frame batch by frame batch."""
-    source = ReplaySource(path)
+def replay(recording: str | Path | Recording, bundle: Bundle, thresholds: dict[str, float], w: int, k_s: float,
+           mapping: Mapping, config: RecognizerConfig = RecognizerConfig(), frame_s: float = FRAME_S) -> Replayed:
+    """Every gesture the live recognizer emits on a recording (a path, or one already read),
+    frame batch by frame batch."""
+    source = ReplaySource(recording.path, recording=recording) if isinstance(recording, Recording) else ReplaySource(recording)
     source.connect()
     bundle.check_layout(source.layout.to_dict(), source.name)
     mapping.check({k: list(v) for k, v in bundle.labels.items()})

@@ -16,13 +16,15 @@ TRUTH_KINDS = ("static", "dynamic")
 
 
 class ReplaySource:
-    """Frames of ``path`` in device-time order; ``now_ns`` is the recorded clock."""
+    """Frames of ``path`` in device-time order; ``now_ns`` is the recorded clock. ``recording``:
+    the file already read (it is then not read again)."""
 
-    def __init__(self, path: str | Path, realtime: bool = False):
+    def __init__(self, path: str | Path, realtime: bool = False, recording: Recording | None = None):
         self.path = Path(path)
         self.realtime = realtime
         self.name = f"replay:{self.path}"
-        self._rec: Recording | None = None
+        self._rec = recording
+        self._connected = False
         self._pacer = Pacer()
 
     @property
@@ -31,13 +33,14 @@ class ReplaySource:
 
     @property
     def recording(self) -> Recording:
-        if self._rec is None:
+        if not self._connected:
             self.connect()
         return self._rec
 
     def connect(self) -> None:
-        if self._rec is None:
-            self._rec = read_recording(self.path)
+        if not self._connected:
+            self._rec = self._rec or read_recording(self.path)
+            self._connected = True
             self._now = self._rec.start_ns
             self._imu_pos = {site: 0 for site in self._rec.imu}
             self._uwb_pos = 0
@@ -85,4 +88,4 @@ class ReplaySource:
         return Batch(imu=tuple(imu), uwb=uwb, annotations=tuple(done))
 
     def close(self) -> None:
-        self._rec = None
+        self._rec, self._connected = None, False

@@ -1,0 +1,209 @@
+"""``hri eval stream``: recordings replayed through the live recognizer, its events scored.
+
+Each recording goes through :func:`pipeline.runtime.replay.replay`, the frames in deploy's
+40 ms batches into the ``Recognizer`` that ``hri deploy`` builds, with the same gates and
+mapping: what is scored is what a deploy would have done. The truth:
+
+- a recording with prompted steps (the simulator's, with its ground-truth blocks): each
+  step's gesture block, and the ``work`` stretches for false activations
+  (:func:`pipeline.evaluation.stream.score_blocks`);
+- a recording of gestures in a known order (EAAI: G1..G9) without steps: the emitted
+  sequence aligned with the order by edit distance, latency measured from the end of the
+  motion that the offline segmentation (eq. 1-3, the same thresholds) finds under each
+  event (:func:`~pipeline.evaluation.stream.score_order`).
+
+With leave-subject-out, each subject's recordings are replayed on a bundle made without
+that subject (:mod:`pipeline.evaluation.heldout`); every recording counts.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.bundle.load import Bundle, load as load_bundle
+from pipeline.errors import UserError
+from pipeline.evaluation import stream
+from pipeline.recording.reader import Recording
+from pipeline.runtime.recognizer import RecognizerConfig, segmentation_for
+from pipeline.runtime.replay import Replayed, replay
+from pipeline.runtime.tasks import Mapping
+from pipeline.segmentation.blocks import blocks_from_motion
+from pipeline.segmentation.features import motion_features
+from pipeline.segmentation.motion import OfflineMotion
+from pipeline.workspace import Workspace
+
+STEP_KINDS = ("sg", "dg", "composed")
+
+
+@dataclass(frozen=True)
+class StreamSetup:
+    """What every replay shares: the PRTM mapping (its Stop is immediate), the recognizer's
+    gates, the gesture order of recordings without steps, the hit tolerance, and a calibration
+    to use instead of the bundle's thresholds."""
+
+    mapping: Mapping
+    config: RecognizerConfig = RecognizerConfig()
+    order: tuple[str, ...] = ()
+    tolerance_s: float = 0.5
+    calibration: Path | None = None
+
+
+@dataclass(frozen=True)
+class Scored:
+    """One recording: what was emitted, the truth it was scored on, and the score."""
+
+    replayed: Replayed
+    truth: tuple[stream.TruthEvent, ...]
+    work: tuple[tuple[int, int], ...]
+    score: stream.RecordingScore
+    bundle: str
+
+
+def motion_ends(rec: Recording, thresholds: dict[str, float], w: int, k_s: float, gestures) -> list[int]:
+    """Per gesture, where the motion under its block ended by the offline segmentation (eq. 1-3
+    over the whole recording, the same thresholds): the end of the dynamic block that overlaps
+    the gesture's block most, else the gesture's own block end."""
+    table = motion_features(rec)
+    missing = [n for n in table.names if n not in thresholds]
+    if missing:
+        raise UserError(f"the thresholds have none for {', '.join(missing)}")
+    m = OfflineMotion(np.array([thresholds[n] for n in table.names]), w, k_s).transform(table.values)
+    blocks = blocks_from_motion(m, w)
+    last = len(table.stamp_ns) - 1
+    start = table.stamp_ns[np.minimum(blocks.start[blocks.dynamic], last)]
+    stop = table.stamp_ns[np.minimum(blocks.stop[blocks.dynamic], last)]
+    out = []
+    for g in gestures:
+        overlap = np.minimum(stop, g.stop_ns) - np.maximum(start, g.start_ns)
+        out.append(int(stop[overlap.argmax()]) if len(overlap) and overlap.max() > 0 else int(g.stop_ns))
+    return out
+
+
+def score(rec: Recording, bundle: Bundle, setup: StreamSetup) -> Scored:
+    """Replay one recording on ``bundle`` and score what it emitted."""
+    thresholds, w, k_s = segmentation_for(bundle, setup.calibration)
+    replayed = replay(rec, bundle, thresholds, w, k_s, setup.mapping, setup.config)
+    if any(a.kind in STEP_KINDS for a in rec.annotations):
+        truth = tuple(stream.truth_events(rec.annotations))
+        work = tuple(stream.work_spans(rec.annotations))
+        result = stream.score_blocks(truth, replayed.gestures, work, setup.tolerance_s)
+    elif setup.order:
+        truth, work = (), ()
+        ends = motion_ends(rec, thresholds, w, k_s, replayed.gestures)
+        result = stream.score_order(setup.order, replayed.gestures, ends)
+    else:
+        raise UserError(f"{rec.path} has no gesture steps to score against; for recordings of gestures in a known "
+                        "order give --order, e.g. --order G1,G2,G3")
+    return Scored(replayed, truth, work, result, bundle.source)
+
+
+@contextmanager
+def held_out_bundles(make: Callable[[str, Path], Path]) -> Iterator[Callable[[str], Bundle]]:
+    """Bundles by held-out subject, each made once by ``make(subject, folder)`` in a temporary folder."""
+    made: dict[str, Bundle] = {}
+    with tempfile.TemporaryDirectory(prefix="hri-loso-") as tmp:
+        def bundle_for(subject: str) -> Bundle:
+            if subject not in made:
+                folder = Path(tmp) / subject
+                folder.mkdir()
+                made[subject] = load_bundle(make(subject, folder))
+            return made[subject]
+
+        yield bundle_for
+
+
+def evaluate(recordings: list[Recording], bundle_for: Callable[[str], Bundle], setup: StreamSetup,
+             on_progress: Callable[[str], None] | None = None) -> list[Scored]:
+    """Every recording replayed on its subject's bundle and scored, in the given order."""
+    out = []
+    for rec in recordings:
+        if on_progress:
+            on_progress(f"{rec.subject} {rec.path.name}")
+        out.append(score(rec, bundle_for(rec.subject), setup))
+    return out
+
+
+def _score_json(score: stream.RecordingScore) -> dict[str, Any]:
+    return {"truth": score.n_truth, "emitted": score.n_emitted, "hits": score.hits, "fps": score.fps,
+            "misses": score.misses, "substitutions": score.substitutions, "exact": score.exact,
+            "false_activations": score.false_activations, "work_s": score.work_s,
+            "latencies_s": [round(x, 4) for x in score.latencies_s]}
+
+
+def result(scored: list[Scored], setup: StreamSetup, mode: str) -> dict[str, Any]:
+    """The JSON-ready result: the summary by subject and pooled, and each recording's figures and events."""
+    by_subject: dict[str, list[stream.RecordingScore]] = {}
+    for s in scored:
+        by_subject.setdefault(s.replayed.recording.subject, []).append(s.score)
+    recordings = []
+    for s in scored:
+        rec = s.replayed.recording
+        recordings.append({
+            "recording": str(rec.path), "subject": rec.subject, "bundle": s.bundle,
+            "seconds": (rec.stop_ns - rec.start_ns) / 1e9, "truth": "steps" if s.truth or s.work else "order",
+            "score": _score_json(s.score), "counters": vars(s.replayed.counters),
+            "gestures": [{"label": g.label, "kind": g.kind, "confidence": round(g.confidence, 4),
+                          "start_s": round((g.start_ns - rec.start_ns) / 1e9, 3),
+                          "stop_s": round((g.stop_ns - rec.start_ns) / 1e9, 3),
+                          "detected_s": round((g.detected_ns - rec.start_ns) / 1e9, 3)} for g in s.replayed.gestures],
+        })
+    config = scored[0].replayed.config if scored else setup.config
+    gates = {k: (v if not isinstance(v, float) or math.isfinite(v) else str(v)) for k, v in vars(config).items()}
+    return {"mode": mode, "tolerance_s": setup.tolerance_s, "order": list(setup.order),
+            "gates": gates | {"immediate": list(config.immediate)}, "summary": stream.summarise(by_subject),
+            "recordings": recordings}
+
+
+@dataclass(frozen=True)
+class StreamRun:
+    """What ``hri eval stream`` was asked: the recordings (none: every one in the workspace), the
+    bundle (none: the newest), leave-subject-out with the recipe of the held-out bundles, timelines."""
+
+    recordings: tuple[Path, ...]
+    bundle: Path | None
+    setup: StreamSetup
+    recipe: Any = None  # pipeline.evaluation.heldout.Recipe: leave-subject-out
+    timelines: bool = True
+
+
+def default_order(ws: Workspace) -> tuple[str, ...]:
+    """The gesture order of an order-labelled DG dataset in the workspace (``hri dataset build --order``), else none."""
+    from pipeline.artifacts import dataset_path
+    from pipeline.datasets import load
+
+    path = dataset_path(ws, "dg")
+    return tuple(load(path).meta.get("order", ())) if path.is_file() else ()
+
+
+def run(ws: Workspace, o: StreamRun, on_progress: Callable[[str], None] | None = None) -> tuple[str, Path]:
+    """Replay, score and write ``artifacts/reports/stream[-loso].{md,json}``, the DVC metrics and
+    a timeline per recording; the report's text and path."""
+    from pipeline.bundle.load import newest
+    from pipeline.evaluation.outputs import write_stream_reports
+    from pipeline.recording.reader import read_recording
+
+    paths = list(o.recordings) or ws.all_recordings()
+    if not paths:
+        raise UserError(f"no recordings under {ws.recordings} (give some, or record with hri record)")
+    recs = [read_recording(p) for p in paths]
+    setup = o.setup if o.setup.order else replace(o.setup, order=default_order(ws))
+    if o.recipe is None:
+        bundle = load_bundle(o.bundle or newest(ws.artifacts / "bundles"))
+        bundle.verify()
+        scored = evaluate(recs, lambda subject: bundle, setup, on_progress)
+    else:
+        from pipeline.evaluation.heldout import bundle_without
+
+        with held_out_bundles(lambda subject, folder: bundle_without(ws, subject, o.recipe, folder)) as bundle_for:
+            scored = evaluate(recs, bundle_for, setup, on_progress)
+    loso = o.recipe is not None
+    return write_stream_reports(result(scored, setup, "leave-subject-out" if loso else "bundle"), scored,
+                                ws.artifacts / "reports", loso, o.timelines)
