@@ -10,13 +10,16 @@ import numpy as np
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval of the proportion k/n; (0, 1) when n = 0."""
+    """Wilson score interval of the proportion k/n; (0, 1) when n = 0.
+
+    The ends are exactly 0 when k = 0 and 1 when k = n (rounding would put them past the point).
+    """
     if n == 0:
         return 0.0, 1.0
     p, z2 = k / n, z * z
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
     half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
-    return max(0.0, centre - half), min(1.0, centre + half)
+    return (0.0 if k == 0 else max(0.0, centre - half)), (1.0 if k == n else min(1.0, centre + half))
 
 
 def _ratio(a: float, b: float) -> float:
