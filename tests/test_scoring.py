@@ -14,6 +14,7 @@ from pipeline.evaluation.metrics import wilson
 from pipeline.evaluation.stream import (RecordingScore, TruthEvent, align, markdown, poisson_interval, score_blocks, score_order,
                                         steps_without_truth, summarise, truth_events, work_spans)
 from pipeline.frames import Annotation
+from pipeline.plots.stream import plot_timeline
 from pipeline.protocol import expand
 from pipeline.recording.reader import read_recording
 from pipeline.runtime.recognizer import Gesture
@@ -249,3 +250,16 @@ def test_a_recorded_session_gives_one_truth_event_per_gesture_step(session):
     assert (events[2].start_ns, events[2].stop_ns) == (blocks["dynamic", "DG3"].start_ns, blocks["static", "SG7"].stop_ns)
     work = work_spans(session.annotations)
     assert len(work) == 2 and sum(b - a for a, b in work) == pytest.approx(20 * S, abs=1000)
+
+
+def test_the_timeline_is_written_as_a_png(session, tmp_path):
+    events = truth_events(session.annotations)
+    work = work_spans(session.annotations)
+    emitted = [Gesture(e.label, "sg", 0.8, e.start_ns, e.stop_ns, e.stop_ns + S // 3) for e in events[:2]]
+    emitted += [Gesture(label, "sg", 0.7, work[0][0] + a, work[0][0] + a + S, work[0][0] + a + S)  # overlapping
+                for label, a in (("SG5", 3 * S), ("SG2", 3 * S + S // 2))]                       # false activations
+    score = score_blocks(events, emitted, work)
+    out = plot_timeline(events, emitted, score, work, tmp_path / "timeline.png", "B scoring", start_ns=session.start_ns)
+    assert out == tmp_path / "timeline.png" and out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["timeline.png"]
+    assert (score.hits, score.false_activations) == (2, 2)
