@@ -31,11 +31,16 @@ _STEP_KINDS = ("sg", "dg", "composed")
 class Emitted(Protocol):
     """What scoring reads of an emitted gesture (``pipeline.runtime.recognizer.Gesture``)."""
 
-    label: str
-    confidence: float
-    start_ns: int
-    stop_ns: int
-    detected_ns: int
+    @property
+    def label(self) -> str: ...
+    @property
+    def confidence(self) -> float: ...
+    @property
+    def start_ns(self) -> int: ...
+    @property
+    def stop_ns(self) -> int: ...
+    @property
+    def detected_ns(self) -> int: ...
 
 
 @dataclass(frozen=True)
