@@ -148,7 +148,7 @@ def eval_stream(
     Example: hri eval stream --leave-subject-out
     """
     from pipeline.evaluation.heldout import Recipe
-    from pipeline.evaluation.streamrun import StreamRun, StreamSetup, run
+    from pipeline.evaluation.streamrun import StreamRun, StreamSetup, plan, run
     from pipeline.runtime.recognizer import RecognizerConfig
     from pipeline.runtime.tasks import load_mapping
 
@@ -156,9 +156,9 @@ def eval_stream(
     setup = StreamSetup(load_mapping(gestures), RecognizerConfig(zone_m=zone), tuple(x for x in (order or "").split(",") if x),
                         tolerance, calibration)
     recipe = Recipe(p.get("export.model"), train_params(None, None), p.get("dataset.calibration")) if leave_subject_out else None
+    checked = plan(workspace(), StreamRun(tuple(recordings or ()), bundle, setup, recipe, timelines))
     with progress(transient=True) as bar:
-        task = bar.add_task("stream", total=len(recordings) if recordings else None)
-        text, md = run(workspace(), StreamRun(tuple(recordings or ()), bundle, setup, recipe, timelines),
-                       lambda what: bar.update(task, description=what, advance=1))
+        task = bar.add_task("stream", total=len(checked.recordings))
+        text, md = run(checked, lambda what: bar.update(task, description=what, advance=1))
     echo(text)
     echo(md)

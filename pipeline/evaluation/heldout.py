@@ -19,7 +19,7 @@ from pipeline.bundle import export
 from pipeline.errors import UserError
 from pipeline.features.spec import FeatureSpec
 from pipeline.fileio import sha256_file
-from pipeline.recording.reader import read_recording
+from pipeline.recording.reader import Recording, read_recording
 from pipeline.recording.select import gesture_recordings
 from pipeline.segmentation.session import Calibration, calibrate, calibrate_by_count
 from pipeline.segmentation.store import load_calibration
@@ -37,14 +37,14 @@ class Recipe:
     calibration: str
 
 
-def calibration_subjects(cal: Calibration) -> set[str]:
-    """Whose recordings the calibration was fitted on."""
-    return {read_recording(r["path"]).subject for r in cal.recordings}
+def calibration_recordings(ws: Workspace, cal: Calibration) -> list[Recording]:
+    """The recordings the calibration was fitted on (paths relative to the workspace, as ``hri calibrate`` stores them)."""
+    return [read_recording(path if (path := Path(r["path"])).is_absolute() else ws.root / path) for r in cal.recordings]
 
 
-def recalibrate_without(cal: Calibration, subject: str) -> Calibration:
+def recalibrate_without(ws: Workspace, cal: Calibration, subject: str) -> Calibration:
     """The same GA (parameters, fitness, window) on the calibration recordings of everyone but ``subject``."""
-    recs = [rec for rec in (read_recording(r["path"]) for r in cal.recordings) if rec.subject != subject]
+    recs = [rec for rec in calibration_recordings(ws, cal) if rec.subject != subject]
     if not recs:
         raise UserError(f"calibration {cal.subject} was made from {subject}'s recordings only: "
                         f"leave-subject-out needs another subject's to calibrate without {subject}")
@@ -75,8 +75,8 @@ def bundle_without(ws: Workspace, subject: str, recipe: Recipe, folder: Path) ->
     path = dataset_calibration_path(ws, first, recipe.calibration) if first.meta["mode"] != "oracle" else None
     cal = load_calibration(path) if path else None
     sha = sha256_file(path) if path else None
-    if cal is not None and subject in calibration_subjects(cal):
-        cal, sha = recalibrate_without(cal, subject), None
+    if cal is not None and subject in {rec.subject for rec in calibration_recordings(ws, cal)}:
+        cal, sha = recalibrate_without(ws, cal, subject), None
         found = _rebuild(ws, found, cal, others)
     heads, held = {}, {}
     for kind, ds in found.items():

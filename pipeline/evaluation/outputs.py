@@ -73,6 +73,6 @@ def write_stream_reports(result: dict[str, Any], scored: list[Any], folder: Path
     if timelines:
         for s in scored:
             rec = s.replayed.recording
-            plot_timeline(s.truth, s.replayed.gestures, s.score, s.work, folder / name / f"{rec.subject}-{rec.path.stem}.png",
+            plot_timeline(s.truth, s.events, s.score, s.work, folder / name / f"{rec.subject}-{rec.path.stem}.png",
                           f"{rec.subject} {rec.path.name}", rec.start_ns)
     return text, md

@@ -32,7 +32,7 @@ from pipeline.bundle.load import Bundle, load as load_bundle
 from pipeline.errors import UserError
 from pipeline.evaluation import stream
 from pipeline.recording.reader import Recording
-from pipeline.runtime.recognizer import RecognizerConfig, segmentation_for
+from pipeline.runtime.recognizer import Gesture, RecognizerConfig, segmentation_for
 from pipeline.runtime.replay import Replayed, replay
 from pipeline.runtime.tasks import Mapping
 from pipeline.segmentation.blocks import blocks_from_motion
@@ -58,9 +58,10 @@ class StreamSetup:
 
 @dataclass(frozen=True)
 class Scored:
-    """One recording: what was emitted, the truth it was scored on, and the score."""
+    """One recording: what the recognizer emitted, the gestures scored (``events``), the truth and the score."""
 
     replayed: Replayed
+    events: tuple[Gesture, ...]
     truth: tuple[stream.TruthEvent, ...]
     work: tuple[tuple[int, int], ...]
     score: stream.RecordingScore
@@ -87,22 +88,28 @@ def motion_ends(rec: Recording, thresholds: dict[str, float], w: int, k_s: float
     return out
 
 
+def events(gestures: tuple[Gesture, ...]) -> tuple[Gesture, ...]:
+    """The gestures a worker showed: a DG that a composed ``DG+SG`` of the same block completes
+    is part of it, not a gesture of its own (the recognizer emits both, as the PRTM may want either)."""
+    completed = {(g.label.split("+")[0], g.start_ns) for g in gestures if g.kind == "composed"}
+    return tuple(g for g in gestures if not (g.kind == "dg" and (g.label, g.start_ns) in completed))
+
+
 def score(rec: Recording, bundle: Bundle, setup: StreamSetup) -> Scored:
     """Replay one recording on ``bundle`` and score what it emitted."""
     thresholds, w, k_s = segmentation_for(bundle, setup.calibration)
     replayed = replay(rec, bundle, thresholds, w, k_s, setup.mapping, setup.config)
+    shown = events(replayed.gestures)
     if any(a.kind in STEP_KINDS for a in rec.annotations):
         truth = tuple(stream.truth_events(rec.annotations))
         work = tuple(stream.work_spans(rec.annotations))
-        result = stream.score_blocks(truth, replayed.gestures, work, setup.tolerance_s)
+        result = stream.score_blocks(truth, shown, work, setup.tolerance_s)
     elif setup.order:
         truth, work = (), ()
-        ends = motion_ends(rec, thresholds, w, k_s, replayed.gestures)
-        result = stream.score_order(setup.order, replayed.gestures, ends)
+        result = stream.score_order(setup.order, shown, motion_ends(rec, thresholds, w, k_s, shown))
     else:
-        raise UserError(f"{rec.path} has no gesture steps to score against; for recordings of gestures in a known "
-                        "order give --order, e.g. --order G1,G2,G3")
-    return Scored(replayed, truth, work, result, bundle.source)
+        raise UserError(f"{rec.path} has no gesture steps to score against; give --order")
+    return Scored(replayed, shown, truth, work, result, bundle.source)
 
 
 @contextmanager
@@ -139,7 +146,8 @@ def _score_json(score: stream.RecordingScore) -> dict[str, Any]:
 
 
 def result(scored: list[Scored], setup: StreamSetup, mode: str) -> dict[str, Any]:
-    """The JSON-ready result: the summary by subject and pooled, and each recording's figures and events."""
+    """The JSON-ready result: the summary by subject and pooled, and each recording's figures and
+    every gesture the recognizer emitted (``scored``: counted as an event)."""
     by_subject: dict[str, list[stream.RecordingScore]] = {}
     for s in scored:
         by_subject.setdefault(s.replayed.recording.subject, []).append(s.score)
@@ -153,7 +161,8 @@ def result(scored: list[Scored], setup: StreamSetup, mode: str) -> dict[str, Any
             "gestures": [{"label": g.label, "kind": g.kind, "confidence": round(g.confidence, 4),
                           "start_s": round((g.start_ns - rec.start_ns) / 1e9, 3),
                           "stop_s": round((g.stop_ns - rec.start_ns) / 1e9, 3),
-                          "detected_s": round((g.detected_ns - rec.start_ns) / 1e9, 3)} for g in s.replayed.gestures],
+                          "detected_s": round((g.detected_ns - rec.start_ns) / 1e9, 3), "scored": g in s.events}
+                         for g in s.replayed.gestures],
         })
     config = scored[0].replayed.config if scored else setup.config
     gates = {k: (v if not isinstance(v, float) or math.isfinite(v) else str(v)) for k, v in vars(config).items()}
@@ -183,27 +192,50 @@ def default_order(ws: Workspace) -> tuple[str, ...]:
     return tuple(load(path).meta.get("order", ())) if path.is_file() else ()
 
 
-def run(ws: Workspace, o: StreamRun, on_progress: Callable[[str], None] | None = None) -> tuple[str, Path]:
-    """Replay, score and write ``artifacts/reports/stream[-loso].{md,json}``, the DVC metrics and
-    a timeline per recording; the report's text and path."""
+@dataclass(frozen=True)
+class StreamPlan:
+    """A checked ``hri eval stream``: the recordings read, each scorable, the bundle loaded and verified."""
+
+    ws: Workspace
+    recordings: tuple[Recording, ...]
+    setup: StreamSetup
+    bundle: Bundle | None
+    run: StreamRun
+
+
+def plan(ws: Workspace, o: StreamRun) -> StreamPlan:
+    """Read and check everything a run needs before any replay: a mistake ends here, in one line."""
     from pipeline.bundle.load import newest
-    from pipeline.evaluation.outputs import write_stream_reports
     from pipeline.recording.reader import read_recording
 
     paths = list(o.recordings) or ws.all_recordings()
     if not paths:
         raise UserError(f"no recordings under {ws.recordings} (give some, or record with hri record)")
-    recs = [read_recording(p) for p in paths]
     setup = o.setup if o.setup.order else replace(o.setup, order=default_order(ws))
+    recs = tuple(read_recording(p) for p in paths)
+    for rec in recs:
+        if not setup.order and not any(a.kind in STEP_KINDS for a in rec.annotations):
+            raise UserError(f"{rec.path} has no gesture steps to score against; for recordings of gestures in a known "
+                            "order give --order, e.g. --order G1,G2,G3")
+    bundle = None
     if o.recipe is None:
         bundle = load_bundle(o.bundle or newest(ws.artifacts / "bundles"))
         bundle.verify()
-        scored = evaluate(recs, lambda subject: bundle, setup, on_progress)
+    return StreamPlan(ws, recs, setup, bundle, o)
+
+
+def run(p: StreamPlan, on_progress: Callable[[str], None] | None = None) -> tuple[str, Path]:
+    """Replay, score and write ``artifacts/reports/stream[-loso].{md,json}``, the DVC metrics and
+    a timeline per recording; the report's text and path."""
+    from pipeline.evaluation.outputs import write_stream_reports
+
+    recs, loso = list(p.recordings), p.run.recipe is not None
+    if not loso:
+        scored = evaluate(recs, lambda subject: p.bundle, p.setup, on_progress)
     else:
         from pipeline.evaluation.heldout import bundle_without
 
-        with held_out_bundles(lambda subject, folder: bundle_without(ws, subject, o.recipe, folder)) as bundle_for:
-            scored = evaluate(recs, bundle_for, setup, on_progress)
-    loso = o.recipe is not None
-    return write_stream_reports(result(scored, setup, "leave-subject-out" if loso else "bundle"), scored,
-                                ws.artifacts / "reports", loso, o.timelines)
+        with held_out_bundles(lambda subject, folder: bundle_without(p.ws, subject, p.run.recipe, folder)) as bundle_for:
+            scored = evaluate(recs, bundle_for, p.setup, on_progress)
+    return write_stream_reports(result(scored, p.setup, "leave-subject-out" if loso else "bundle"), scored,
+                                p.ws.artifacts / "reports", loso, p.run.timelines)
