@@ -128,6 +128,8 @@ def eval_stream(
     gestures: str = typer.Option("default", "--gestures", help="Command-to-gesture mapping, as hri deploy takes it (its Stop is recognised while held)."),
     order: str | None = typer.Option(None, "--order", help="For recordings without prompted steps: the gestures each performs, in order, "
                                      "e.g. G1,G2,G3 (default: the order of an order-labelled DG dataset in the workspace)."),
+    model: str | None = typer.Option(None, "--model", help="With --leave-subject-out: the heads' method, mlp, svm or cnn "
+                                     "(DG only; default: params.yaml export.model)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds (default: the bundle's)."),
     zone: float = typer.Option(1.0, "--zone", help="Interaction zone radius, m, as hri deploy (inf: no gate; no gate either for recordings without UWB)."),
     tolerance: float = typer.Option(0.5, "--tolerance", min=0.0, help="A hit's block may lie this many seconds outside the truth block."),
@@ -155,7 +157,11 @@ def eval_stream(
     p = params()
     setup = StreamSetup(load_mapping(gestures), RecognizerConfig(zone_m=zone), tuple(x for x in (order or "").split(",") if x),
                         tolerance, calibration)
-    recipe = Recipe(p.get("export.model"), train_params(None, None), p.get("dataset.calibration")) if leave_subject_out else None
+    from pipeline.training import STORABLE
+
+    if model is not None and (not leave_subject_out or model not in STORABLE):
+        raise UserError(f"--model goes with --leave-subject-out and is one of {', '.join(STORABLE)}, got {model!r}")
+    recipe = Recipe(p.pick(model, "export.model"), train_params(None, None), p.get("dataset.calibration")) if leave_subject_out else None
     checked = plan(workspace(), StreamRun(tuple(recordings or ()), bundle, setup, recipe, timelines))
     with progress(transient=True) as bar:
         task = bar.add_task("stream", total=len(checked.recordings))

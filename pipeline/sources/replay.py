@@ -45,6 +45,7 @@ class ReplaySource:
             self._imu_pos = {site: 0 for site in self._rec.imu}
             self._uwb_pos = 0
             self._ann = [a for a in self._rec.annotations if a.kind in TRUTH_KINDS]
+            self._stop_ns = self._rec.stop_ns
 
     @property
     def has_uwb(self) -> bool:
@@ -53,7 +54,8 @@ class ReplaySource:
 
     @property
     def exhausted(self) -> bool:
-        return self._now >= self.recording.stop_ns
+        self.connect()
+        return self._now >= self._stop_ns
 
     def now_ns(self) -> int:
         return self._now
@@ -67,7 +69,7 @@ class ReplaySource:
 
     def read(self, until_ns: int | None = None) -> Batch:
         rec = self.recording
-        limit = rec.stop_ns if until_ns is None else until_ns
+        limit = self._stop_ns if until_ns is None else until_ns
         if self.realtime:
             self._pacer.wait_until(limit)
         imu = []
