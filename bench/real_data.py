@@ -127,6 +127,7 @@ def eaai(shared: Path, ws: Path, seeds: list[int]) -> dict:
     runs = loso(ws, "dg", seeds, "--methods", "mlp,svm,cnn")
     models = models_over_seeds(runs, {"development": DEVELOPMENT, "test": TEST})
     ratios = [timing(r["minirocket"])[1] / timing(r["cnn"])[1] for r in runs]  # baseline and CNN timed in the same run
+    stream = stream_loso(ws, seeds)
     hri(ws, "train", "--subjects", ",".join(subjects), "--model", "cnn")
     bundle = hri(ws, "export", "--model", "cnn").strip().splitlines()[-1]
     verified = hri(ws, "bundle", "verify", bundle).strip()
@@ -138,8 +139,40 @@ def eaai(shared: Path, ws: Path, seeds: list[int]) -> dict:
                         "missed_on_calibration": calibration["error"]},
         "segmentation": segmentation,
         "dataset": {"samples": models["mlp"]["n"], "recordings_used": sum(v == 9 for v in counts.values())},
-        "models": models, "cnn_cost_ratio_vs_minirocket": _spread(ratios), "bundle": {"path": bundle, "verify": verified, "parity": parity},
+        "models": models, "stream": stream, "cnn_cost_ratio_vs_minirocket": _spread(ratios), "bundle": {"path": bundle, "verify": verified, "parity": parity},
     }
+
+
+STREAM_FIGURES = {"f1": "event F1", "precision": "precision", "recall": "recall", "exact": "recordings exactly G1..G9"}
+
+
+def stream_loso(ws: Path, seeds: list[int]) -> dict:
+    """End to end, every recording counted: ``hri eval stream --leave-subject-out`` on the
+    development subjects 6-10 and the test subjects 11-20, each replayed through the live
+    recognizer on a bundle (CNN) made without that subject, once per seed of its training."""
+    recordings = [p for s in DEVELOPMENT[5:] + TEST for p in sorted((ws / "recordings" / s).glob("*.mcap"))]
+    runs = []
+    for seed in seeds:
+        hri(ws, "eval", "stream", "--leave-subject-out", "--model", "cnn", "--seed", str(seed), "--gestures", "eaai",
+            "--no-timelines", *recordings)
+        runs.append(json.loads((ws / "artifacts" / "reports" / "stream-loso.json").read_text()))
+    out: dict = {"recordings": len(recordings), "seeds": seeds}
+    for group, members in (("development", DEVELOPMENT[5:]), ("test", TEST)):
+        pooled = [pool([r["summary"]["subjects"][s] for s in members]) for r in runs]
+        out[group] = {key: _spread([p[key] for p in pooled]) for key in (*STREAM_FIGURES, "latency_p50_s", "latency_p99_s")}
+    return out
+
+
+def pool(subjects: list[dict]) -> dict:
+    """Event precision, recall, F1, the share of exact recordings and latency percentiles pooled over subjects
+    (counts summed; latency percentiles as the median and the worst subject's p99)."""
+    hits, emitted, truth = (sum(f[k] for f in subjects) for k in ("hits", "emitted", "truth"))
+    precision, recall = hits / emitted if emitted else 0.0, hits / truth
+    exact = sum(f["exact"]["k"] for f in subjects) / sum(f["exact"]["n"] for f in subjects)
+    p50 = [f["latency_s"]["p50"] for f in subjects if f["latency_s"]["p50"] is not None]
+    p99 = [f["latency_s"]["p99"] for f in subjects if f["latency_s"]["p99"] is not None]
+    return {"precision": precision, "recall": recall, "f1": 2 * precision * recall / (precision + recall) if hits else 0.0,
+            "exact": exact, "latency_p50_s": float(np.median(p50)), "latency_p99_s": float(max(p99))}
 
 
 def uc2017(shared: Path, ws: Path, seeds: list[int]) -> dict:
@@ -201,6 +234,16 @@ def markdown(e: dict, u: dict, seconds: float) -> str:
                      f"**{cut('test', 'test subjects 11–20')}**"]) + ".",
         (f"- Dataset: the {e['dataset']['recordings_used']} recordings (all subjects) cut into exactly 9, blocks labelled "
          f"G1..G9 by order (`hri dataset build --segmentation order`), {e['dataset']['samples']} DG samples of 42 frames x 10 channels."),
+        "", "### Gestures from the stream, end to end", "",
+        ("`hri eval stream --leave-subject-out --model cnn --gestures eaai`: every recording of subjects 6–20 replayed "
+         "through the live recognizer (deploy's 40 ms batches) on a calibration and CNN bundle made without its subject; "
+         "the emitted labels aligned with G1..G9 by edit distance; none dropped for being cut wrong. Mean ± sd over "
+         f"training seeds {seeds}."), "",
+        "| figure | development subjects 6–10 | **test subjects 11–20** |", "|---|---|---|",
+        *[f"| {name} % | {_pct(e['stream']['development'][key])} | **{_pct(e['stream']['test'][key])}** |"
+          for key, name in STREAM_FIGURES.items()],
+        *[f"| latency {q} (ms; p99: worst subject) | {1e3 * e['stream']['development'][f'latency_{q}_s']['mean']:.0f} | "
+          f"**{1e3 * e['stream']['test'][f'latency_{q}_s']['mean']:.0f}** |" for q in ("p50", "p99")],
         "", "### Leave-subject-out, all models in each `hri eval` run", "",
         *_table(e["models"], {"development": "subjects 1–10, mean %", "test": "subjects 11–20, mean %"}, "subject"), "",
         (f"The CNN's per-sample cost against MiniRocket's, measured in the same run: {ratio['median']:.0f}x cheaper "

@@ -130,6 +130,7 @@ def eval_stream(
                                      "e.g. G1,G2,G3 (default: the order of an order-labelled DG dataset in the workspace)."),
     model: str | None = typer.Option(None, "--model", help="With --leave-subject-out: the heads' method, mlp, svm or cnn "
                                      "(DG only; default: params.yaml export.model)."),
+    seed: int | None = typer.Option(None, "--seed", help="With --leave-subject-out: seed of the held-out heads (train.seed)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds (default: the bundle's)."),
     zone: float = typer.Option(1.0, "--zone", help="Interaction zone radius, m, as hri deploy (inf: no gate; no gate either for recordings without UWB)."),
     tolerance: float = typer.Option(0.5, "--tolerance", min=0.0, help="A hit's block may lie this many seconds outside the truth block."),
@@ -159,9 +160,11 @@ def eval_stream(
                         tolerance, calibration)
     from pipeline.training import STORABLE
 
-    if model is not None and (not leave_subject_out or model not in STORABLE):
-        raise UserError(f"--model goes with --leave-subject-out and is one of {', '.join(STORABLE)}, got {model!r}")
-    recipe = Recipe(p.pick(model, "export.model"), train_params(None, None), p.get("dataset.calibration")) if leave_subject_out else None
+    if not leave_subject_out and (model is not None or seed is not None):
+        raise UserError("--model and --seed make the held-out bundles: they go with --leave-subject-out")
+    if model is not None and model not in STORABLE:
+        raise UserError(f"--model must be one of {', '.join(STORABLE)}, got {model!r}")
+    recipe = Recipe(p.pick(model, "export.model"), train_params(None, seed), p.get("dataset.calibration")) if leave_subject_out else None
     checked = plan(workspace(), StreamRun(tuple(recordings or ()), bundle, setup, recipe, timelines))
     with progress(transient=True) as bar:
         task = bar.add_task("stream", total=len(checked.recordings))
