@@ -23,9 +23,11 @@ def export_cmd(
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds to ship "
                                             "(default: the calibration the datasets were segmented with, else params.yaml's dataset.calibration)."),
     sign: Path | None = typer.Option(None, "--sign", help="Sign the bundle with this Ed25519 private key (PEM; hri bundle keygen makes one)."),
+    head_kinds: str | None = typer.Option(None, "--heads", help="Which heads go in: sg, dg or sg,dg (default: every kind the datasets hold)."),
 ) -> None:
-    """Write artifacts/bundles/hri-<version>.onnx: the heads (SG and DG, or the one kind the
-    datasets hold) in one ONNX graph, with its manifest.
+    """Write artifacts/bundles/hri-<version>.onnx: the heads (SG and DG, the one kind the
+    datasets hold, or those --heads names) in one ONNX graph, with its manifest and the live
+    recognizer's length gates fitted to the training blocks.
 
     Scaling is inside the graph (raw feature vectors in, probabilities out). The manifest
     (metadata_props["hri.manifest"]) holds the labels, layout, feature spec, segmentation
@@ -50,7 +52,7 @@ def export_cmd(
     if model not in STORABLE:
         raise UserError(f"--model must be one of {', '.join(STORABLE)}, got {model!r}")
     heads, record = store.load(models or ws.artifacts / "models")
-    found = workspace_datasets(ws)
+    found = export.pick_heads(workspace_datasets(ws), head_kinds)
     missing = [k for k in found if (k, model) not in heads]
     if missing:
         raise UserError(f"no trained {model} head for {', '.join(m.upper() for m in missing)} (run hri train --model {model})")
@@ -84,6 +86,7 @@ def inspect_cmd(
 
     Example: hri bundle inspect artifacts/bundles/hri-1.0.0.onnx
     """
+    from pipeline.bundle.gates import describe as describe_gates
     from pipeline.bundle.load import read_manifest
 
     m = read_manifest(path)
@@ -103,6 +106,7 @@ def inspect_cmd(
     seg = m.get("segmentation", {})
     table.add_row("segmentation", f"w {seg.get('w')}, k_s {seg.get('k_s')}, thresholds "
                   + (f"of {seg.get('calibration')} ({len(seg['thresholds'])} features)" if seg.get("thresholds") else "none (deploy needs --calibration)"))
+    table.add_row("gates", describe_gates(m.get("gates")))
     tr = m.get("training", {})
     table.add_row("training", f"subjects {','.join(tr.get('subjects', []))}; datasets "
                   + ", ".join(f"{k} {v[:12]}…" for k, v in tr.get("datasets", {}).items()))

@@ -173,10 +173,9 @@ def test_block_count_calibration_order_labels_and_a_dg_only_cnn_bundle(device_wo
     code, out, err = invoke_hri("--workspace", ws, "bundle", "inspect", bundle, cwd=ws)
     assert code == 0 and "DG head" in out and "SG head" not in out, err
     from pipeline.bundle.load import load
-    from pipeline.runtime.recognizer import Recognizer
 
-    with pytest.raises(UserError, match="the live runtime needs an SG and a DG head"):
-        Recognizer(load(ws / bundle), DEVICE_LAYOUT, {})
+    gates = load(ws / bundle).manifest["gates"]  # the live gates of its one head, from its 24 blocks
+    assert set(gates) == {"blocks", "dg_min_s", "dg_max_s"} and gates["blocks"]["dg"]["n"] == 24
 
 
 def test_order_labels_need_their_option(device_workspace: Path) -> None:

@@ -186,6 +186,19 @@ def segmentation_info(calibration: Any | None, sha256: str | None) -> dict[str, 
             "calibration": calibration.subject, "calibration_error": calibration.error, "calibration_sha256": sha256}
 
 
+def pick_heads(datasets: Mapping[str, Any], heads: str | None) -> dict[str, Any]:
+    """The datasets of the heads asked for (``sg``, ``dg`` or ``sg,dg``; None: every kind there is)."""
+    if heads is None:
+        return dict(datasets)
+    asked = [h.strip().lower() for h in heads.split(",") if h.strip()]
+    if not asked or set(asked) - set(mf.KINDS):
+        raise UserError(f"--heads is sg, dg or sg,dg, got {heads!r}")
+    missing = [k for k in asked if k not in datasets]
+    if missing:
+        raise UserError(f"--heads {heads}: the workspace has no {missing[0].upper()} dataset (it has {', '.join(k.upper() for k in datasets)})")
+    return {k: datasets[k] for k in mf.kinds(asked)}
+
+
 def held_out(datasets: Mapping[str, Any], training_subjects: list[str]) -> tuple[dict, list[str]]:
     """Per kind the samples (x, labels) of the subjects not trained on, for the parity check;
     the training samples when there are no others (said in the returned notes)."""
@@ -204,7 +217,10 @@ def held_out(datasets: Mapping[str, Any], training_subjects: list[str]) -> tuple
 def manifest_info(datasets: Mapping[str, Any], record: Mapping[str, Any], calibration: Any | None, calibration_sha256: str | None,
                   metrics: Mapping[str, float] | None, method: str, notes: list[str]) -> dict[str, Any]:
     """The manifest's descriptive fields: what the datasets (by kind), the training record,
-    the segmentation calibration and ``hri eval``'s metrics say about the heads."""
+    the segmentation calibration and ``hri eval``'s metrics say about the heads, and the live
+    recognizer's length gates fitted to the datasets' blocks (:mod:`pipeline.bundle.gates`)."""
+    from pipeline.bundle import gates
+
     first = datasets[mf.kinds(datasets)[0]]
     if "layout" not in first.meta:
         raise UserError(f"the {first.kind.upper()} dataset was imported as feature vectors ({first.meta.get('source', {}).get('dataset', 'no recordings')}): "
@@ -212,7 +228,7 @@ def manifest_info(datasets: Mapping[str, Any], record: Mapping[str, Any], calibr
     eta = datasets["dg"].meta["eta"] if "dg" in datasets else first.meta["spec"]["eta"]
     return {
         "layout": first.meta["layout"], "feature_spec": {**first.meta["spec"], "eta": eta},
-        "segmentation": segmentation_info(calibration, calibration_sha256),
+        "segmentation": segmentation_info(calibration, calibration_sha256), "gates": gates.fit(datasets, record["subjects"]),
         "training": {"subjects": record["subjects"], "params": record["params"], "datasets": record["datasets"],
                      "dataset_mode": first.meta["mode"], "notes": notes},
         "evaluation": evaluation_info(metrics, method),

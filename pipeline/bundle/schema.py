@@ -141,10 +141,22 @@ _REFERENCE = record({"inputs": items(items(number(), 1, MAX_FEATURES), 1),
                      "probabilities": items(items(number(), 2, MAX_LABELS), 1), "labels": items(text(64), 1)})
 _SEGMENTATION = record({"w": integer(1, 100_000), "k_s": number(positive=True), "thresholds": nullable(mapping(number(positive=True)))},
                        {"calibration": nullable(text()), "calibration_error": nullable(number()), "calibration_sha256": nullable(sha256)})
+_GATE = number(positive=True)
+_BLOCKS = record({"n": integer(1, 2**53)}, {"p1_s": _GATE, "p99_s": _GATE})
+_GATES = record({"blocks": mapping(_BLOCKS, 2)}, {"sg_min_s": _GATE, "dg_min_s": _GATE, "dg_max_s": _GATE})
+
+
+def _gates(value: Any, where: str) -> None:
+    """The live recognizer's length gates (:mod:`pipeline.bundle.gates`): positive, a DG's at most its longest."""
+    _GATES(value, where)
+    if value.get("dg_min_s", 0) > value.get("dg_max_s", math.inf):
+        raise Bad(f"{where}.dg_min_s", f"at most dg_max_s ({show(value['dg_max_s'])}), got {show(value['dg_min_s'])}")
+
+
 _TOP = record(
     {"format": text(), "format_version": integer(0, 2**31), "version": text(32), "heads": anything, "layout": anything,
      "feature_spec": record({"eta": integer(2, MAX_FEATURES)}), "reference": anything, "content_sha256": sha256},
-    {"segmentation": _SEGMENTATION,
+    {"segmentation": _SEGMENTATION, "gates": _gates,
      "parity": mapping(record({"samples": integer(0, 2**53), "max_abs_diff": number(), "argmax_equal": boolean})),
      "training": record({}, {"subjects": items(text()), "datasets": mapping(sha256), "notes": items(text(1000)),
                              "dataset_mode": text(), "params": anything}),
