@@ -191,7 +191,8 @@ def test_bad_task_files_name_the_field(data, needle):
 @pytest.mark.parametrize("data, needle", [
     ({"attention": "DG1", "select": "SG7", "validation": "SG2"}, "no gesture for stop"),
     ({"attention": "DG1", "select": "SG7", "validation": "SG2", "stop": "SG7"}, "both select and stop"),
-    ({"attention": "DG1", "select": "SG7", "validation": "SG2", "stop": "wave"}, "SGn, DGn or DGn"),
+    ({"attention": "DG1", "select": "SG7", "validation": "SG2", "stop": "wave hand"}, "a label of the bundle"),
+    ({"attention": "DG1", "select": "SG7", "validation": "SG2", "stop": "DG1+SG2+SG3"}, "joined by"),
     ({"attention": "DG1", "select": "SG7", "validation": "SG2", "stop": "SG4", "initialize": "DG1+SG6"}, "start of a composed"),
     ({"attention": "DG1", "select": "SG7", "validation": "SG2", "stop": "SG4", "dance": "DG2"}, "unknown command"),
 ])

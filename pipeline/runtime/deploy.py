@@ -120,8 +120,8 @@ class Runtime:
     def start(self) -> None:
         self.source.connect()
         self.bundle.check_layout(self.source.layout.to_dict(), self.source_name)
-        self.mapping.check({k: list(v) for k, v in self.bundle.labels.items()})
-        self.recognizer_config = live_config(self.config.recognizer, self.mapping, self.source.has_uwb)
+        self.mapping.check(self.bundle.labels, self.bundle.source)
+        self.recognizer_config = live_config(self.config.recognizer, self.mapping, self.source.has_uwb, self.bundle)
         self.recognizer = Recognizer(self.bundle, self.source.layout, self.thresholds, self.w, self.k_s, self.recognizer_config)
         self.robot.connect()
         mode = self.robot.state().extra.get("mode")

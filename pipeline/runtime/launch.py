@@ -151,6 +151,7 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
     live = o.realtime if o.realtime is not None else worker is None
     thresholds, w, k_s = _segmentation(b, path, o.calibration)
     task_tree, mapping = load_tasks(o.tasks), load_mapping(o.gestures)
+    mapping.check(b.labels, b.source)  # before the warning: a refused run needs none
     if o.source == "cell":
         raise UserError("--source cell: name the IMU hub's port, --source techmcs:PORT --driver package.module:Class, "
                         "and the UWB tag with --uwb")

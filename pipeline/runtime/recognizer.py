@@ -10,8 +10,7 @@ block w - 1 frames after the motion did (eq. 1; the block is dated back by that 
   is emitted when its block ends; SGs in ``immediate`` (Stop) are emitted as soon as they have
   been held ``sg_min_s``, so the worker need not let go of a stop sign for it to count.
 - A **dynamic** block lasting ``dg_min_s`` to ``dg_max_s`` is classified as a DG and emitted
-  when it ends; shorter ones are transitions and IGTs (0.5-1.8 s in the simulator; the
-  motion-segmented DGs of the experts last 3.8-5.2 s), longer ones walking. A start pose held
+  when it ends; shorter ones are transitions and IGTs, longer ones walking. A start pose held
   for less than the window (w frames) joins the transition before it to the DG's block, as in
   the motion-segmented training data.
 - A **composed** gesture (Fig. 9: B-DG, DG, E-DG, IGT, SG) is a DG, its E-DG, and then the SG
@@ -22,7 +21,15 @@ block w - 1 frames after the motion did (eq. 1; the block is dated back by that 
   (``zone_m = inf`` switches the gate off). The ``immediate`` SGs (Stop) are the exception:
   a Stop counts wherever the worker is, since the worker waits outside the zone while the arm
   moves (speed and separation monitoring keeps anyone in it from the moving arm) and a Stop
-  shown by mistake only stops the robot.
+  shown by mistake only stops the robot. A Stop mapped to a DG is emitted when its block ends,
+  like any DG, and counts wherever the worker is too.
+
+The length gates ``sg_min_s``, ``dg_min_s`` and ``dg_max_s`` are the bundle's, fitted at export
+to its training blocks (manifest ``gates``, :mod:`pipeline.bundle.gates`); a bundle without them
+gets :data:`DEFAULT_GATES`, fitted to the simulator. A bundle with one head recognises that
+kind only: with a DG head alone static blocks are never classified (no SG, no composed
+gesture), with an SG head alone dynamic blocks are not. A layout without orientation cannot
+tell rest, so no static block reads as rest.
 
 A frame with a site missing or not finite counts as motion (as offline), and so does a site
 repeating its reading exactly for ``FROZEN_FRAMES`` frames (a stuck sensor or hub): a dropout
@@ -38,6 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.bundle.gates import DEFAULT_GATES
 from pipeline.bundle.load import Bundle
 from pipeline.errors import UserError
 from pipeline.features.arm import ARM_AXIS, arm_vectors, dg_vector
@@ -57,11 +65,12 @@ _NO_UWB = UwbBatch(np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, 3)
 
 @dataclass(frozen=True)
 class RecognizerConfig:
-    """Gates of live recognition (see the module docstring)."""
+    """Gates of live recognition (see the module docstring). A length gate left None is the
+    bundle's (:meth:`for_bundle`)."""
 
-    sg_min_s: float = 0.6
-    dg_min_s: float = 2.0
-    dg_max_s: float = 6.0
+    sg_min_s: float | None = None
+    dg_min_s: float | None = None
+    dg_max_s: float | None = None
     composed_s: float = 8.0
     min_confidence: float = 0.6
     rest_deg: float = 35.0
@@ -69,14 +78,22 @@ class RecognizerConfig:
     buffer_s: float = 15.0
     immediate: tuple[str, ...] = ()
 
+    def for_bundle(self, bundle: Bundle) -> RecognizerConfig:
+        """The length gates left None filled from the bundle's manifest ``gates`` (fitted to its
+        training blocks at export, :mod:`pipeline.bundle.gates`), else from :data:`DEFAULT_GATES`;
+        a gate given explicitly stays."""
+        shipped = bundle.manifest.get("gates") or {}
+        return replace(self, **{k: shipped.get(k, default) for k, default in DEFAULT_GATES.items() if getattr(self, k) is None})
 
-def live_config(config: RecognizerConfig, mapping: Mapping, has_uwb: bool) -> RecognizerConfig:
-    """The gates a live run uses: the mapping's Stop (an SG) is ``immediate``; a source without
-    a UWB tag has no zone gate (``zone_m = inf``; the robot still moves only with fixes, see
-    :mod:`pipeline.runtime.ssm`). ``hri deploy`` and ``hri eval stream`` both build it here."""
+
+def live_config(config: RecognizerConfig, mapping: Mapping, has_uwb: bool, bundle: Bundle) -> RecognizerConfig:
+    """The gates a live run uses: the bundle's length gates (:meth:`RecognizerConfig.for_bundle`);
+    the mapping's Stop is ``immediate``; a source without a UWB tag has no zone gate
+    (``zone_m = inf``; the robot still moves only with fixes, see :mod:`pipeline.runtime.ssm`).
+    ``hri deploy`` and ``hri eval stream`` both build it here."""
     stop = mapping.commands.get("stop", "")
     immediate = (stop,) if stop and "+" not in stop else ()
-    return replace(config, immediate=immediate, zone_m=config.zone_m if has_uwb else math.inf)
+    return replace(config.for_bundle(bundle), immediate=immediate, zone_m=config.zone_m if has_uwb else math.inf)
 
 
 @dataclass(frozen=True)
@@ -154,10 +171,7 @@ class Recognizer:
 
     def __init__(self, bundle: Bundle, layout: Layout, thresholds: dict[str, float], w: int = 20, k_s: float = 3.0,
                  config: RecognizerConfig = RecognizerConfig()):
-        self.bundle, self.layout, self.config = bundle, layout, config
-        if bundle.kinds != ("sg", "dg"):
-            raise UserError(f"{bundle.source} has only a {'/'.join(k.upper() for k in bundle.kinds)} head; "
-                            "the live runtime needs an SG and a DG head")
+        self.bundle, self.layout, self.config = bundle, layout, config.for_bundle(bundle)
         self.spec = FeatureSpec.from_dict(bundle.manifest["feature_spec"], "bundle")
         self.eta = int(bundle.manifest["feature_spec"]["eta"])
         self._rest_spec = FeatureSpec.from_dict({**self.spec.to_dict(), "dg": "arm_vectors"}, "bundle")  # arm directions
@@ -287,7 +301,7 @@ class Recognizer:
 
     def _held(self, block: _Block, stamp: int) -> list[Gesture]:
         """A static block just reached ``sg_min_s``: emit it now if it is an immediate SG."""
-        if not self.config.immediate or self._composed and self._composed.statics == 0:
+        if "sg" not in self.bundle.kinds or not self.config.immediate or self._composed and self._composed.statics == 0:
             return []
         found = self._classify_static(block.start_ns, stamp)
         if found and found[0] in self.config.immediate and found[1] >= self.config.min_confidence:
@@ -296,6 +310,8 @@ class Recognizer:
         return []
 
     def _static_end(self, block: _Block, stop_ns: int, now_ns: int) -> list[Gesture]:
+        if "sg" not in self.bundle.kinds:  # a DG-only bundle: static blocks are no gestures
+            return []
         composed = self._composed
         if composed and now_ns - composed.dg.detected_ns > self.config.composed_s * 1e9:
             composed = self._composed = None
@@ -320,6 +336,8 @@ class Recognizer:
         return self._emit(Gesture(label, "sg", conf, block.start_ns, stop_ns, now_ns))
 
     def _dynamic_end(self, start_ns: int, stop_ns: int, now_ns: int) -> list[Gesture]:
+        if "dg" not in self.bundle.kinds:  # an SG-only bundle: dynamic blocks are no gestures
+            return []
         seconds = (stop_ns - start_ns) / 1e9
         if not self.config.dg_min_s <= seconds <= self.config.dg_max_s:
             if seconds > self.config.dg_max_s:

@@ -36,8 +36,8 @@ def replay(path: str | Path, bundle: Bundle, thresholds: dict[str, float], w: in
     source = ReplaySource(path)
     source.connect()
     bundle.check_layout(source.layout.to_dict(), source.name)
-    mapping.check({k: list(v) for k, v in bundle.labels.items()})
-    live = live_config(config, mapping, source.has_uwb)
+    mapping.check(bundle.labels, bundle.source)
+    live = live_config(config, mapping, source.has_uwb, bundle)
     recognizer = Recognizer(bundle, source.layout, thresholds, w, k_s, live)
     found: list[Gesture] = []
     until = source.now_ns()

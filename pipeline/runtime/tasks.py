@@ -5,7 +5,9 @@ the worker option by option; a leaf is a pose name (the robot brings that item t
 ``hand-guiding`` (the kinesthetic mode). ``sequence`` lists leaves for sequence mode.
 
 Gesture mapping: which library gesture means which PRTM command, chosen per user (section
-4.5): an SG (``SG4``), a DG (``DG1``) or a composed gesture (``DG3+SG6``: the DG, then the SG).
+4.5): a label of either of the bundle's heads (``SG4``, ``DG1``, or ``G7`` of a bundle trained
+on other data) or a composed gesture (``DG3+SG6``: a DG label, then an SG label). Which head a
+label belongs to is the bundle's to say (:meth:`Mapping.check`), not its spelling.
 """
 
 from __future__ import annotations
@@ -22,7 +24,11 @@ from pipeline.yamlfiles import finite, load
 HAND_GUIDING = "hand-guiding"
 COMMANDS = ("attention", "select", "validation", "stop", "abort", "initialize", "next")
 REQUIRED = ("attention", "select", "validation", "stop")
-_GESTURE = re.compile(r"^(SG\d+|DG\d+|DG\d+\+SG\d+)$")
+_GESTURE = re.compile(r"^[^\s+]+(\+[^\s+]+)?$")
+#: Longest gesture the PRTM link carries (:func:`pipeline.runtime.link.parse_message`).
+MAX_GESTURE = 32
+#: Most labels a one-line error lists.
+SHOWN_LABELS = 12
 
 
 @dataclass(frozen=True)
@@ -125,16 +131,45 @@ class Mapping:
     def __post_init__(self) -> None:
         object.__setattr__(self, "gestures", {g: c for c, g in self.commands.items()})
 
-    def check(self, labels: dict[str, list[str]]) -> None:
-        """Every gesture must be one the bundle's heads know (``labels`` by head)."""
+    def check(self, labels: dict[str, Any], bundle: str) -> None:
+        """Every gesture must be one the bundle ``bundle`` can recognise (``labels`` by head): a
+        label of either head, a composed one a DG label then an SG label; else one line saying
+        what is missing."""
+        heads = {kind: [str(x) for x in v] for kind, v in labels.items()}
         for command, gesture in self.commands.items():
-            for part in gesture.split("+"):
-                if part not in labels["sg" if part.startswith("SG") else "dg"]:
-                    raise UserError(f"{self.source}: {command} is {gesture}, but the bundle has no gesture {part}")
+            parts = gesture.split("+")
+            wanted = list(zip(("dg", "sg"), parts)) if len(parts) == 2 else [(None, gesture)]
+            for kind, label in wanted:
+                known = heads.get(kind, []) if kind else [x for v in heads.values() for x in v]
+                if label not in known:
+                    what = " (a DG label, then an SG label)" if kind else ""
+                    raise UserError(f"bundle {Path(bundle).name} cannot serve the gesture mapping "
+                                    f"{self.source.removeprefix('gesture mapping ')}: {command} is {gesture}{what}, but "
+                                    f"{_missing(heads, kind, label)}; give --gestures with its labels")
 
     @property
     def composed_dgs(self) -> set[str]:
         return {g.split("+")[0] for g in self.commands.values() if "+" in g}
+
+
+def _labels(labels: list[str]) -> str:
+    """A head's labels for an error: ``G1..G9`` when they count up, else listed (the first few)."""
+    numbered = [re.fullmatch(r"(.*?)(\d+)", x) for x in labels]
+    if len(labels) > 2 and all(numbered) and len({m.group(1) for m in numbered}) == 1:
+        first = int(numbered[0].group(2))
+        if [int(m.group(2)) for m in numbered] == list(range(first, first + len(labels))):
+            return f"{labels[0]}..{labels[-1]}"
+    more = f", … ({len(labels)} in all)" if len(labels) > SHOWN_LABELS else ""
+    return ", ".join(labels[:SHOWN_LABELS]) + more
+
+
+def _missing(heads: dict[str, list[str]], kind: str | None, label: str) -> str:
+    """What the bundle lacks for ``label`` (of head ``kind``; None: of either head)."""
+    if len(heads) == 1:
+        (only, names), = heads.items()
+        return f"the bundle has only {'an SG' if only == 'sg' else 'a DG'} head ({_labels(names)})"
+    listed = "; ".join(f"{k.upper()}: {_labels(v)}" for k, v in heads.items())
+    return f"the bundle's {kind.upper()} head has no {label} ({listed})" if kind else f"neither of the bundle's heads has {label} ({listed})"
 
 
 def parse_mapping(data: Any, source: str) -> Mapping:
@@ -148,8 +183,9 @@ def parse_mapping(data: Any, source: str) -> Mapping:
         raise UserError(f"{source}: no gesture for {', '.join(missing)}")
     commands = {}
     for command, gesture in data.items():
-        if not isinstance(gesture, str) or not _GESTURE.match(gesture):
-            raise UserError(f"{source}: {command}: a gesture is SGn, DGn or DGn+SGm, got {quote(gesture)}")
+        if not isinstance(gesture, str) or not _GESTURE.match(gesture) or len(gesture) > MAX_GESTURE:
+            raise UserError(f"{source}: {command}: a gesture is a label of the bundle (SG4, DG1, G7) or a DG label "
+                            f"and an SG label joined by + (DG3+SG6), at most {MAX_GESTURE} characters, got {quote(gesture)}")
         commands[command] = gesture
     seen: dict[str, str] = {}
     for command, gesture in commands.items():
