@@ -41,6 +41,7 @@ def device_bundle(tmp_path_factory) -> tuple[Path, Path, Path]:
     calibration, order labels D1..D4 and a DG-only MLP bundle: (workspace, bundle, a recording)."""
     ws = tmp_path_factory.mktemp("anybundle")
     (ws / "device.yaml").write_text(DEVICE)
+    (ws / "params.yaml").write_text("train: {max_iter: 60, dg: {hidden: 8}}\n")  # a small MLP, quickly
     raw = ws / "raw"
     raw.mkdir()
     for s in (1, 2):
