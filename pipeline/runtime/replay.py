@@ -37,8 +37,8 @@ def replay(recording: str | Path | Recording, bundle: Bundle, thresholds: dict[s
     source = ReplaySource(recording.path, recording=recording) if isinstance(recording, Recording) else ReplaySource(recording)
     source.connect()
     bundle.check_layout(source.layout.to_dict(), source.name)
-    mapping.check({k: list(v) for k, v in bundle.labels.items()})
-    live = live_config(config, mapping, source.has_uwb)
+    mapping.check(bundle.labels, bundle.source)
+    live = live_config(config, mapping, source.has_uwb, bundle)
     recognizer = Recognizer(bundle, source.layout, thresholds, w, k_s, live)
     found: list[Gesture] = []
     until = source.now_ns()
