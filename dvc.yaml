@@ -20,6 +20,20 @@ stages:
         - recordings/${item}/full.mcap
         - recordings/${item}/segmentation.mcap
 
+  record-shift:  # a shift of ordinary work between four commands each: the 'none' samples, false activations live
+    foreach: ${subjects.all}
+    do:
+      cmd: hri record --subject ${item} --protocol shift --no-speech --out recordings/${item}/shift.mcap
+      deps:
+        - pipeline/sim
+        - pipeline/data/protocols
+        - pipeline/recording
+        - pipeline/recorder.py
+      params:
+        - record
+      outs:
+        - recordings/${item}/shift.mcap
+
   calibrate:  # the experts' pooled GA thresholds (eq. 1-3), which segment everyone's sessions
     cmd: hri calibrate --subject ${dataset.calibration}
     deps:  # the sessions of subjects.experts
@@ -52,7 +66,7 @@ stages:
     outs:
       - artifacts/segments
 
-  dataset:  # SG and DG feature vectors (eq. 10-15) of the motion-segmented blocks
+  dataset:  # SG and DG feature vectors (eq. 10-15) of the motion-segmented blocks; the shifts' work blocks as 'none'
     cmd: hri dataset build
     deps:
       - artifacts/calibration/experts.json
@@ -63,6 +77,13 @@ stages:
       - recordings/E/full.mcap
       - recordings/F/full.mcap
       - recordings/G/full.mcap
+      - recordings/A/shift.mcap
+      - recordings/B/shift.mcap
+      - recordings/C/shift.mcap
+      - recordings/D/shift.mcap
+      - recordings/E/shift.mcap
+      - recordings/F/shift.mcap
+      - recordings/G/shift.mcap
       - pipeline/features
       - pipeline/datasets.py
     params:

@@ -22,6 +22,7 @@ dataset:
   sg: [acc, euler]             # SG vector: 15 accelerations + 15 Euler angles (eq. 10-11)
   dg: arm_vectors              # DG frames: upper-arm and forearm directions (eq. 12)
   eta: 42                      # eta': DG frames after bicubic resampling (eq. 13)
+  none: true                   # blocks inside work stretches (shift sessions) as 'none' samples (motion only)
 train:
   optimizer: scg               # scaled conjugate gradient (Moller 1993), or adam
   patience: 6                  # early stopping: iterations without a better validation loss

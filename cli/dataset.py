@@ -27,6 +27,8 @@ def build_cmd(
     sg: str | None = typer.Option(None, "--sg", help="Quantities of the SG vector, in order (eq. 10-11; dataset.sg)."),
     dg: str | None = typer.Option(None, "--dg", help="arm_vectors (eq. 12) or channels (raw acc/gyr, layouts without orientation; dataset.dg)."),
     eta: str | None = typer.Option(None, "--eta", help="DG frames after resampling (eq. 13), or auto (the shortest DG; dataset.eta)."),
+    none: bool | None = typer.Option(None, "--none/--no-none", help="Blocks inside the work stretches of recordings with work steps "
+                                     "(--protocol shift) as 'none' (not a gesture) samples (dataset.none; motion segmentation only)."),
 ) -> None:
     """Turn recordings into artifacts/datasets/sg.parquet and dg.parquet.
 
@@ -51,14 +53,17 @@ def build_cmd(
     if (order is not None) != (segmentation == "order"):
         raise UserError("--order goes with --segmentation order, and --segmentation order needs --order")
     labels = [lb for lb in (order or "").split(",") if lb]
+    none = p.get("dataset.none") and segmentation == "motion" if none is None else none
     recs = gesture_recordings(ws, names, steps=segmentation != "order")
     calibration_of = build_calibrations(ws, segmentation, calibration, p.get("dataset.calibration"), p.get("subjects.experts"))
     with progress(transient=True) as bar:
         task = bar.add_task("features", total=len(recs))
-        sg_ds, dg_ds = datasets.build(recs, spec, segmentation, calibration_of, lambda: bar.advance(task), labels)
+        sg_ds, dg_ds = datasets.build(recs, spec, segmentation, calibration_of, lambda: bar.advance(task), labels, none)
     for ds in (sg_ds, dg_ds) if segmentation != "order" else (dg_ds,):
         path = datasets.write(ds, dataset_path(ws, ds.kind))
-        console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features -> {path}")
+        rejects = ds.columns.get("label", []).count(datasets.NONE)
+        console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features -> {path}"
+                      + (f" ({rejects} of them {datasets.NONE}: blocks of work)" if rejects else ""))
     if segmentation == "order":
         used = len(set(dg_ds.columns["recording"]))
         console.print(f"{used} of {len(recs)} recordings were cut into exactly {len(labels)} dynamic blocks and give samples")

@@ -22,6 +22,14 @@ With a segmentation, dynamic blocks shorter than the calibration's ``min_dynamic
 not gestures (0 for the paper's calibrations: every block counts).
 
 Composed gestures with ground truth add their DG and SG as samples too (``origin`` composed).
+
+Not a gesture (``none``, optional): in recordings with ``work`` steps (ordinary assembly work, the
+``shift`` protocol), every block of the calibrated segmentation that lies inside a work stretch
+and that the live recognizer would classify (static held ``NONE_STATIC_MIN_S``, dynamic lasting
+``NONE_DYNAMIC_S``: its default gates) is a sample labelled ``none`` (``origin`` work), so the
+heads learn to tell work from commands. One 6.4-minute shift gives about 68 static and 25 dynamic
+such blocks, about as many as one gesture class of a full session (61 SGs, 62 DGs a class):
+the classes stay balanced without a cap or weights.
 """
 
 from __future__ import annotations
@@ -47,6 +55,11 @@ from pipeline.recording.reader import Recording
 SCHEMA_VERSION = 1
 METADATA_KEY = b"hri.dataset"
 MODES = ("oracle", "motion", "order")
+NONE = "none"  # the label of "not a gesture" samples
+#: The live recognizer's default gates (pipeline.runtime.recognizer.RecognizerConfig): only
+#: blocks it would classify are ``none`` samples.
+NONE_STATIC_MIN_S = 0.6
+NONE_DYNAMIC_S = (2.0, 6.0)
 
 
 @dataclass(frozen=True)
@@ -94,6 +107,34 @@ def ordered_blocks(rec: Recording, calibration, order: Sequence[str], repetition
     if len(spans) != len(order):
         return []
     return [GestureBlock("dg", label, repetition, a, b) for label, (a, b) in zip(order, spans)]
+
+
+def _stretches(rec: Recording, kind: str) -> list[tuple[int, int]]:
+    """The spans of ``kind`` steps, adjoining ones merged (a work section's activities are one stretch)."""
+    out: list[tuple[int, int]] = []
+    for a, b in sorted(_span(x) for x in rec.annotations if x.kind == kind):
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
+
+
+def none_blocks(rec: Recording, calibration) -> list[GestureBlock]:
+    """The segmentation's blocks inside work stretches that the live recognizer would classify,
+    labelled ``none`` (repetition: the stretch's number, from 1)."""
+    stretches = _stretches(rec, "work")
+    if not stretches:
+        return []
+    out = []
+    for a, b, dynamic in _motion_spans(rec, calibration):
+        seconds = (b - a) / 1e9
+        if not (NONE_DYNAMIC_S[0] <= seconds <= NONE_DYNAMIC_S[1] if dynamic else seconds >= NONE_STATIC_MIN_S):
+            continue
+        inside = [i for i, (s, e) in enumerate(stretches, 1) if s <= a and b <= e]
+        if inside:
+            out.append(GestureBlock("dg" if dynamic else "sg", NONE, inside[0], a, b, "work"))
+    return out
 
 
 def _truth(rec: Recording) -> dict[tuple[str, str], list[tuple[int, int]]]:
@@ -183,6 +224,11 @@ class Dataset:
     columns: dict[str, list]
     meta: dict[str, Any]
 
+    def rows(self, keep: np.ndarray) -> Dataset:
+        """The samples where ``keep`` (a boolean mask) is true, same metadata."""
+        return Dataset(self.kind, self.names, self.x[keep],
+                       {k: [v for v, kept in zip(col, keep) if kept] for k, col in self.columns.items()}, self.meta)
+
     def counts(self) -> dict[str, dict[str, int]]:
         out: dict[str, dict[str, int]] = {}
         for s, lb in zip(self.columns["subject"], self.columns["label"]):
@@ -193,9 +239,13 @@ class Dataset:
 
 def build(recordings: list[Recording], spec: FeatureSpec = FeatureSpec(), mode: str = "oracle",
           calibrations: Callable[[str], Any] | None = None,
-          on_progress: Callable[[], None] | None = None, order: Sequence[str] = ()) -> tuple[Dataset, Dataset]:
+          on_progress: Callable[[], None] | None = None, order: Sequence[str] = (),
+          none: bool = False) -> tuple[Dataset, Dataset]:
     """SG and DG datasets from recordings (each checked against ``spec``); with mode ``order``
-    the SG dataset is empty and ``order`` gives the DG labels."""
+    the SG dataset is empty and ``order`` gives the DG labels; with ``none`` (mode ``motion``)
+    the blocks of work stretches are ``none`` samples too (:func:`none_blocks`)."""
+    if none and mode != "motion":
+        raise UserError("not-a-gesture samples (none) come from the motion segmentation: build with --segmentation motion or --no-none")
     if mode == "order" and not order:
         raise UserError("segmentation order needs the gesture labels in their order (--order)")
     if mode == "order" and calibrations is None:
@@ -213,6 +263,8 @@ def build(recordings: list[Recording], spec: FeatureSpec = FeatureSpec(), mode: 
         cal = calibrations(rec.subject) if (calibrations and mode != "oracle") else None
         takes[rec.subject] = takes.get(rec.subject, 0) + 1
         found = ordered_blocks(rec, cal, order, takes[rec.subject]) if mode == "order" else gesture_blocks(rec, mode, cal)
+        if none:
+            found += none_blocks(rec, cal)
         for b in found:
             info = {"label": b.label, "subject": rec.subject, "repetition": b.repetition, "recording": str(rec.path),
                     "sha256": sha, "start_ns": b.start_ns, "stop_ns": b.stop_ns, "origin": b.origin}

@@ -26,7 +26,7 @@ DEFAULTS: dict[str, Any] = {
     "segmentation": {"w": 20, "k_s": 3.0, "tolerance": 5,
                      "ga": {"population": 100, "mutation": 0.075, "generations": 40, "seed": 0}},
     "dataset": {"segmentation": "motion", "calibration": "experts", "sg": ["acc", "euler"], "dg": "arm_vectors",
-                "eta": 42},
+                "eta": 42, "none": True},
     "train": {"optimizer": "scg", "patience": 6, "validation": 0.15, "max_iter": 1000, "seed": 0,
               "sg": {"hidden": 50}, "dg": {"hidden": 20}},
     "eval": {"baselines": True, "seed": 0},

@@ -16,6 +16,8 @@ block w - 1 frames after the motion did (eq. 1; the block is dated back by that 
   the motion-segmented training data.
 - A **composed** gesture (Fig. 9: B-DG, DG, E-DG, IGT, SG) is a DG, its E-DG, and then the SG
   of the next static block, within ``composed_s``; it is emitted as ``DGn+SGm`` instead of the SG.
+- A block the heads classify ``none`` (not a gesture: a bundle trained on work stretches) is
+  dropped, and a composed gesture ending in one.
 - Classifications below ``min_confidence`` are dropped, and so is every gesture whose block
   began before the worker was in the zone (the UWB tag within ``zone_m`` of the robot base,
   section 4.1), so the walk to the station is no gesture; no UWB fix yet means outside
@@ -39,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.bundle.load import Bundle
+from pipeline.datasets import NONE
 from pipeline.errors import UserError
 from pipeline.features.arm import ARM_AXIS, arm_vectors, dg_vector
 from pipeline.features.spec import FeatureSpec
@@ -143,6 +146,7 @@ class Counters:
     frames: int = 0
     blocks: int = 0
     rest: int = 0
+    not_gesture: int = 0  # blocks classified none
     low_confidence: int = 0
     outside_zone: int = 0
     incomplete: int = 0  # blocks a dropout left without the frames to classify
@@ -334,11 +338,14 @@ class Recognizer:
             return []
         labels, conf = self.bundle.predict("dg", x)
         g = Gesture(str(labels[0]), "dg", float(conf[0]), start_ns, stop_ns, now_ns)
-        if g.confidence >= self.config.min_confidence:
+        if g.confidence >= self.config.min_confidence and g.label != NONE:
             self._composed = _Composed(g)
         return self._emit(g)
 
     def _emit(self, g: Gesture) -> list[Gesture]:
+        if NONE in g.label.split("+"):
+            self.counters.not_gesture += 1
+            return []
         if g.confidence < self.config.min_confidence:
             self.counters.low_confidence += 1
             return []
