@@ -29,14 +29,15 @@ and that the live recognizer would classify (static held ``NONE_STATIC_MIN_S``, 
 ``NONE_DYNAMIC_S``: its default gates) is a sample labelled ``none`` (``origin`` work), so the
 heads learn to tell work from commands. One 6.4-minute shift gives about 68 static and 25 dynamic
 such blocks, about as many as one gesture class of a full session (61 SGs, 62 DGs a class):
-the classes stay balanced without a cap or weights.
+the classes stay balanced without a cap or weights. The prompted gestures of such a recording
+are samples too, of ``origin`` command (a command given between work).
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -69,7 +70,7 @@ class GestureBlock:
     repetition: int
     start_ns: int
     stop_ns: int
-    origin: str = "step"  # a prompted SG/DG step, or part of a composed gesture
+    origin: str = "step"  # a prompted SG/DG step, part of a composed gesture, a command between work, or work (none)
 
 
 def _overlap(a0: int, a1: int, b0: int, b1: int) -> int:
@@ -263,6 +264,8 @@ def build(recordings: list[Recording], spec: FeatureSpec = FeatureSpec(), mode: 
         cal = calibrations(rec.subject) if (calibrations and mode != "oracle") else None
         takes[rec.subject] = takes.get(rec.subject, 0) + 1
         found = ordered_blocks(rec, cal, order, takes[rec.subject]) if mode == "order" else gesture_blocks(rec, mode, cal)
+        if any(a.kind == "work" for a in rec.annotations):
+            found = [replace(b, origin="command") if b.origin == "step" else b for b in found]
         if none:
             found += none_blocks(rec, cal)
         for b in found:

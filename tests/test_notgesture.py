@@ -58,7 +58,7 @@ def test_every_classifiable_block_inside_work_is_a_none_sample_and_nothing_else(
     for ds, want in ((sg, want_sg), (dg, want_dg)):
         got = [(a, b) for a, b, lb in zip(ds.columns["start_ns"], ds.columns["stop_ns"], ds.columns["label"]) if lb == NONE]
         assert got == want and want
-        assert {o for o, lb in zip(ds.columns["origin"], ds.columns["label"]) if lb == NONE} == {"work"}
+        assert {(o, lb == NONE) for o, lb in zip(ds.columns["origin"], ds.columns["label"])} == {("work", True), ("command", False)}
         assert sorted(lb for lb in ds.columns["label"] if lb != NONE) == (["SG7"] if ds.kind == "sg" else ["DG1"])
     assert (len(want_sg), len(want_dg)) == (7, 4)  # this recording and calibration, exactly
 
@@ -147,17 +147,18 @@ def test_the_gesture_mapping_check_ignores_none_and_still_names_a_missing_gestur
         mapping.check({**labels, "sg": [lb for lb in labels["sg"] if lb != used[0]]})
 
 
-def test_table2_scores_the_gesture_classes_and_says_how_many_none_it_left_out():
-    labels = ["SG1", "SG2", NONE] * 8
+def test_table2_leaves_out_the_shift_sessions_samples_and_says_how_many():
+    labels = ["SG1", "SG2", "SG2", NONE] * 6
+    origins = ["step", "step", "command", "work"] * 6
     offset = {"SG1": 0.0, "SG2": 5.0, NONE: -5.0}
     x = np.random.default_rng(0).normal(size=(len(labels), 3)) + np.array([offset[lb] for lb in labels])[:, None]
-    cols = {"label": labels, "subject": ["A", "C"] * 12, "repetition": [1, 1, 2, 2] * 6}
+    cols = {"label": labels, "subject": (["A"] * 4 + ["C"] * 4) * 3, "repetition": [1] * 8 + [2] * 8 + [1] * 8, "origin": origins}
     ds = datasets.Dataset("sg", ("a", "b", "c"), x, cols, {"eta": 42})
     result = classification.table2({"sg": ds}, ["A"], params=TrainParams(), baselines=False, methods=("svm",))
     cells = result["cells"]["sg"]["svm"]
-    rows = list(zip(labels, cols["subject"], cols["repetition"]))
-    assert cells["A"]["n"] == sum(lb != NONE and s == "A" and r % 2 == 0 for lb, s, r in rows)  # A: its even repetitions
-    assert cells["C"]["n"] == sum(lb != NONE and s == "C" for lb, s, r in rows)
+    rows = list(zip(origins, cols["subject"], cols["repetition"]))
+    assert cells["A"]["n"] == sum(o == "step" and s == "A" and r % 2 == 0 for o, s, r in rows) == 2  # A: its even repetitions
+    assert cells["C"]["n"] == sum(o == "step" and s == "C" for o, s, r in rows) == 6
     assert all(set(c["per_class"]) == {"SG1", "SG2"} for c in cells.values())
-    assert result["notes"] == [f"8 SG samples labelled {NONE} (blocks of work, not a gesture) are left out: "
-                               "the table scores the paper's gesture classes"]
+    assert result["notes"] == ["SG: the 6 none samples (blocks of work, not a gesture) and 6 commands of shift sessions are "
+                               "left out: the table scores the paper's sessions and classes"]

@@ -8,9 +8,9 @@ holds out part of the *training* samples (the paper's validation set included th
 subjects; hri's does not). ``leave_subject_out`` trains on all other subjects for each one.
 The baselines (random forest for SGs, 1-NN DTW and MiniRocket for DGs) run in the same
 call on the same split, and MLP and SVM are compared sample by sample (exact McNemar).
-Both score the paper's gesture classes: ``none`` samples (blocks of work, not a gesture) are
-left out, and a note says how many; what they do live is measured on streams
-(bench/notgesture.py).
+Both score the paper's sessions: the samples of shift sessions (``none``: blocks of work, not a
+gesture; ``command``: a gesture given between work) are left out, and a note says how many;
+what they do live is measured on streams (bench/notgesture.py).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.datasets import NONE, Dataset
+from pipeline.datasets import Dataset
 from pipeline.evaluation.metrics import cell, composed_accuracy, mcnemar
 from pipeline.training import BASELINES, METHODS, Head, TrainParams, fit_head, labels, of_parity, select
 
@@ -101,15 +101,20 @@ def run(datasets: Mapping[str, Dataset], splits: Sequence[tuple[str, list[str] |
             "params": vars(params)}
 
 
-def _gestures_only(datasets: Mapping[str, Dataset]) -> tuple[dict[str, Dataset], list[str]]:
-    """The datasets without their ``none`` rows, and a note per kind that had some."""
+SHIFT_ORIGINS = ("work", "command")  # the samples of shift sessions (pipeline.datasets)
+
+
+def _paper_sessions(datasets: Mapping[str, Dataset]) -> tuple[dict[str, Dataset], list[str]]:
+    """The datasets without the samples of shift sessions, and a note per kind that had some."""
     out, notes = {}, []
     for kind, ds in datasets.items():
-        keep = labels(ds) != NONE
+        origin = np.asarray(ds.columns.get("origin", [""] * len(ds.x)), dtype=object)
+        left = {o: int((origin == o).sum()) for o in SHIFT_ORIGINS}
+        keep = ~np.isin(origin, SHIFT_ORIGINS)
         out[kind] = ds if keep.all() else ds.rows(keep)
         if not keep.all():
-            notes.append(f"{int((~keep).sum())} {kind.upper()} samples labelled {NONE} (blocks of work, not a gesture) "
-                         "are left out: the table scores the paper's gesture classes")
+            notes.append(f"{kind.upper()}: the {left['work']} none samples (blocks of work, not a gesture) and {left['command']} "
+                         "commands of shift sessions are left out: the table scores the paper's sessions and classes")
     return out, notes
 
 
@@ -119,14 +124,14 @@ def _everyone(datasets: Mapping[str, Dataset]) -> list[str]:
 
 def table2(datasets: Mapping[str, Dataset], train: Sequence[str] = ("A", "B"), subjects: Sequence[str] | None = None,
            **kw: Any) -> dict[str, Any]:
-    datasets, notes = _gestures_only(datasets)
+    datasets, notes = _paper_sessions(datasets)
     subjects = list(subjects or _everyone(datasets))
     splits = [(s, list(train), "odd", "even" if s in train else None) for s in subjects]
     return {"mode": "table2", "train_subjects": list(train), "subjects": subjects, **run(datasets, splits, **kw), "notes": notes}
 
 
 def leave_subject_out(datasets: Mapping[str, Dataset], subjects: Sequence[str] | None = None, **kw: Any) -> dict[str, Any]:
-    datasets, notes = _gestures_only(datasets)
+    datasets, notes = _paper_sessions(datasets)
     everyone = _everyone(datasets)
     subjects = list(subjects or everyone)
     splits = [(s, [o for o in everyone if o != s], None, None) for s in subjects]
