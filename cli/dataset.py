@@ -33,7 +33,9 @@ def build_cmd(
     """Turn recordings into artifacts/datasets/sg.parquet and dg.parquet.
 
     Each row is one gesture: its feature vector, label, subject, repetition, source
-    recording and sha256, and the block's start and stop.
+    recording and sha256, and the block's start and stop. Recordings with work steps
+    (hri record --protocol shift) add the blocks of their work as samples labelled none
+    (not a gesture), which the live runtime then drops.
 
     Example: hri dataset build --subjects A,B,C --segmentation oracle --eta 42
     Example: hri dataset build --segmentation motion --calibration artifacts/calibration/experts.json
