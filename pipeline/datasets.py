@@ -25,9 +25,10 @@ Composed gestures with ground truth add their DG and SG as samples too (``origin
 
 Not a gesture (``none``, optional): in recordings with ``work`` steps (ordinary assembly work, the
 ``shift`` protocol), every block of the calibrated segmentation that lies inside a work stretch
-and that the live recognizer would classify (static held ``NONE_STATIC_MIN_S``, dynamic lasting
-``NONE_DYNAMIC_S``: its default gates) is a sample labelled ``none`` (``origin`` work), so the
-heads learn to tell work from commands. One 6.4-minute shift gives about 68 static and 25 dynamic
+and that the live recognizer may classify (static held ``NONE_STATIC_MIN_S``, dynamic lasting
+``NONE_DYNAMIC_S``: wider than the gates a bundle fits to its gesture blocks, 0.57 s and
+1.69-6.15 s for the simulated experts, see :mod:`pipeline.bundle.gates`) is a sample labelled
+``none`` (``origin`` work), so the heads learn to tell work from commands. One 6.4-minute shift gives about 68 static and 25 dynamic
 such blocks, about as many as one gesture class of a full session (61 SGs, 62 DGs a class):
 the classes stay balanced without a cap or weights. The prompted gestures of such a recording
 are samples too, of ``origin`` command (a command given between work).
@@ -59,8 +60,8 @@ MODES = ("oracle", "motion", "order")
 NONE = "none"  # the label of "not a gesture" samples
 #: The live recognizer's default gates (pipeline.runtime.recognizer.RecognizerConfig): only
 #: blocks it would classify are ``none`` samples.
-NONE_STATIC_MIN_S = 0.6
-NONE_DYNAMIC_S = (2.0, 6.0)
+NONE_STATIC_MIN_S = 0.4
+NONE_DYNAMIC_S = (1.0, 8.0)
 
 
 @dataclass(frozen=True)

@@ -173,17 +173,19 @@ def test_a_dg_stop_counts_outside_the_zone_when_its_motion_ends():
 
 # -- gates -------------------------------------------------------------------------------------
 
-def dataset(seconds, subjects=None) -> SimpleNamespace:
-    """What ``gates.fit`` reads of a dataset: block spans and subjects."""
+def dataset(seconds, subjects=None, labels=None) -> SimpleNamespace:
+    """What ``gates.fit`` reads of a dataset: block spans, labels and subjects."""
     start = np.arange(len(seconds), dtype=np.int64) * 10**11
     return SimpleNamespace(x=np.zeros((len(seconds), 1)), columns={
         "start_ns": start.tolist(), "stop_ns": (start + np.round(np.asarray(seconds) * 1e9).astype(np.int64)).tolist(),
-        "subject": subjects or ["A"] * len(seconds), "repetition": [1] * len(seconds)})
+        "subject": subjects or ["A"] * len(seconds), "repetition": [1] * len(seconds),
+        "label": labels or ["G1"] * len(seconds)})
 
 
 def test_gates_are_the_factors_times_the_percentiles_of_the_training_blocks():
     dg = dataset(list(range(1, 102)) + [500.0], ["A"] * 101 + ["Z"])  # 1..101 s for A: p1 2 s, p99 100 s
-    sg = dataset([0.5 + 0.01 * i for i in range(101)])  # 0.5..1.5 s: p1 0.51 s
+    # 0.5..1.5 s: p1 0.51 s; the work blocks (none) of 0.05 s are no gesture's length
+    sg = dataset([0.5 + 0.01 * i for i in range(101)] + [0.05] * 5, labels=["SG1"] * 101 + ["none"] * 5)
     got = gates.fit({"sg": sg, "dg": dg}, ["A"])
     assert got == {"sg_min_s": 0.17, "dg_min_s": 1.8, "dg_max_s": 125.0,
                    "blocks": {"sg": {"n": 101, "p1_s": 0.51}, "dg": {"n": 101, "p1_s": 2.0, "p99_s": 100.0}}}

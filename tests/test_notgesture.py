@@ -19,7 +19,6 @@ from pipeline.datasets import NONE, none_blocks
 from pipeline.evaluation import classification
 from pipeline.protocol import expand
 from pipeline.recording.reader import Recording, read_recording
-from pipeline.runtime.recognizer import RecognizerConfig
 from pipeline.runtime.tasks import load_mapping
 from pipeline.segmentation.session import Calibration, MotionParams, calibrate, segment
 from pipeline.segmentation.store import save_calibration
@@ -38,10 +37,15 @@ def shift(tmp_path_factory) -> tuple[Recording, Calibration]:
     return rec, calibrate([rec], "experts", MotionParams(population=20, generations=3))
 
 
-def test_the_none_gates_are_the_live_recognizers_defaults():
-    config = RecognizerConfig()
-    assert datasets.NONE_STATIC_MIN_S == config.sg_min_s
-    assert datasets.NONE_DYNAMIC_S == (config.dg_min_s, config.dg_max_s)
+def test_the_none_blocks_cover_what_the_live_recognizer_may_classify(deploy_workspace):
+    """Wider than the default gates and the ones a bundle of the experts fits."""
+    from pipeline.bundle.gates import DEFAULT_GATES
+    from pipeline.bundle.load import load
+
+    fitted = load(deploy_workspace / "artifacts" / "bundles" / "hri-1.0.0.onnx").manifest["gates"]
+    for gates in (DEFAULT_GATES, fitted):
+        assert datasets.NONE_STATIC_MIN_S <= gates["sg_min_s"]
+        assert datasets.NONE_DYNAMIC_S[0] <= gates["dg_min_s"] and gates["dg_max_s"] <= datasets.NONE_DYNAMIC_S[1]
 
 
 def test_every_classifiable_block_inside_work_is_a_none_sample_and_nothing_else(shift):
@@ -53,14 +57,14 @@ def test_every_classifiable_block_inside_work_is_a_none_sample_and_nothing_else(
     stamp = table.stamp_ns
     spans = [(int(stamp[a]), int(stamp[min(b, len(stamp) - 1)]), bool(d)) for a, b, d in zip(blocks.start, blocks.stop, blocks.dynamic)]
     inside = [(a, b, d) for a, b, d in spans if w0 <= a and b <= w1]
-    want_sg = [(a, b) for a, b, d in inside if not d and b - a >= 0.6e9]
-    want_dg = [(a, b) for a, b, d in inside if d and 2e9 <= b - a <= 6e9]
+    want_sg = [(a, b) for a, b, d in inside if not d and b - a >= 0.4e9]
+    want_dg = [(a, b) for a, b, d in inside if d and 1e9 <= b - a <= 8e9]
     for ds, want in ((sg, want_sg), (dg, want_dg)):
         got = [(a, b) for a, b, lb in zip(ds.columns["start_ns"], ds.columns["stop_ns"], ds.columns["label"]) if lb == NONE]
         assert got == want and want
         assert {(o, lb == NONE) for o, lb in zip(ds.columns["origin"], ds.columns["label"])} == {("work", True), ("command", False)}
         assert sorted(lb for lb in ds.columns["label"] if lb != NONE) == (["SG7"] if ds.kind == "sg" else ["DG1"])
-    assert (len(want_sg), len(want_dg)) == (7, 4)  # this recording and calibration, exactly
+    assert (len(want_sg), len(want_dg)) == (7, 5)  # this recording and calibration, exactly
 
 
 def test_without_none_the_datasets_are_the_gesture_rows_alone_and_builds_are_byte_identical(shift, tmp_path):
@@ -92,7 +96,7 @@ def test_hri_dataset_build_adds_none_by_default_and_not_with_no_none(shift):
     ws = rec.path.parents[2]
     save_calibration(Workspace(ws), cal)
     code, out, err = invoke_hri("dataset", "build", "--subjects", "C", cwd=ws)
-    assert code == 0 and "7 of them none" in out and "4 of them none" in out, err
+    assert code == 0 and "7 of them none" in out and "5 of them none" in out, err
     code, out, err = invoke_hri("dataset", "build", "--subjects", "C", "--no-none", cwd=ws)
     assert code == 0 and "none" not in out, err
     assert datasets.load(ws / "artifacts/datasets/sg.parquet").columns["label"] == ["SG7"]
@@ -141,10 +145,10 @@ def test_a_dg_classified_none_starts_no_composed_gesture():
 def test_the_gesture_mapping_check_ignores_none_and_still_names_a_missing_gesture():
     mapping = load_mapping("default")
     labels = {"sg": [f"SG{i}" for i in range(1, 9)] + [NONE], "dg": [f"DG{i}" for i in range(1, 5)] + [NONE]}
-    mapping.check(labels)
+    mapping.check(labels, "bundle")
     used = sorted({p for g in mapping.commands.values() for p in g.split("+") if p.startswith("SG")})
     with pytest.raises(datasets.UserError, match=used[0]):
-        mapping.check({**labels, "sg": [lb for lb in labels["sg"] if lb != used[0]]})
+        mapping.check({**labels, "sg": [lb for lb in labels["sg"] if lb != used[0]]}, "bundle")
 
 
 def test_table2_leaves_out_the_shift_sessions_samples_and_says_how_many():

@@ -42,6 +42,7 @@ def fit(datasets: Mapping[str, Any], subjects: list[str] | None = None) -> dict[
     """The manifest's ``gates`` for the kinds in ``datasets``, from the blocks of ``subjects``
     (the heads' training subjects; None: all): each gate (s, to the ms) and, per kind, the
     number of blocks and the percentiles they came from."""
+    from pipeline.datasets import NONE
     from pipeline.training import select
 
     gates: dict[str, Any] = {"blocks": {}}
@@ -49,7 +50,8 @@ def fit(datasets: Mapping[str, Any], subjects: list[str] | None = None) -> dict[
         if kind not in datasets:
             continue
         ds = datasets[kind]
-        seconds = block_seconds(ds)[select(ds, subjects)]
+        gestures = np.asarray(ds.columns["label"]) != NONE  # work blocks are no gesture's length
+        seconds = block_seconds(ds)[select(ds, subjects) & gestures]
         value = float(np.percentile(seconds, q))
         gates["blocks"].setdefault(kind, {"n": int(len(seconds))})[f"p{q}_s"] = round(value, 3)
         gates[gate] = round(factor * value, 3)
