@@ -14,6 +14,12 @@ block w - 1 frames after the motion did (eq. 1; the block is dated back by that 
   motion-segmented DGs of the experts last 3.8-5.2 s), longer ones walking. A start pose held
   for less than the window (w frames) joins the transition before it to the DG's block, as in
   the motion-segmented training data.
+- **Early end** (``early_end_s``, off by default): a dynamic block still for ``early_end_s``
+  (far less than the window) is classified once, up to where the stillness began, and its DG
+  is emitted at once if it lies within the DG gates and is at least ``early_confidence``
+  sure; otherwise eq. 1's end decides as above. A block is decided once: motion resuming
+  within w keeps it one block, and eq. 1's end emits nothing for it again. A confirmation of
+  w frames or more is eq. 1 itself.
 - A **composed** gesture (Fig. 9: B-DG, DG, E-DG, IGT, SG) is a DG, its E-DG, and then the SG
   of the next static block, within ``composed_s``; it is emitted as ``DGn+SGm`` instead of the SG.
 - Classifications below ``min_confidence`` are dropped, and so is every gesture whose block
@@ -68,6 +74,8 @@ class RecognizerConfig:
     zone_m: float = 1.0
     buffer_s: float = 15.0
     immediate: tuple[str, ...] = ()
+    early_end_s: float | None = None  # None: a DG is known at eq. 1's end only
+    early_confidence: float = 0.9
 
 
 def live_config(config: RecognizerConfig, mapping: Mapping, has_uwb: bool) -> RecognizerConfig:
@@ -242,7 +250,9 @@ class Recognizer:
             self._block = _Block(stamp, dynamic)
             return out
         if dynamic == block.dynamic:
-            if not dynamic and not block.checked and stamp - block.start_ns >= self.config.sg_min_s * 1e9:
+            if dynamic and self.config.early_end_s is not None:
+                out += self._early_end(block, stamp)
+            elif not dynamic and not block.checked and stamp - block.start_ns >= self.config.sg_min_s * 1e9:
                 block.checked = True
                 out += self._held(block, stamp)
             return out
@@ -250,7 +260,7 @@ class Recognizer:
         if block.dynamic:  # m fell: the motion ended w - 1 frames ago
             end = self._stamps[0] if len(self._stamps) == self.w else block.start_ns
             end = max(end, block.start_ns)
-            out += self._dynamic_end(block.start_ns, end, stamp)
+            out += self._dynamic_end(block, end, stamp)
             self._block = _Block(end, False)
         else:
             out += self._static_end(block, stamp, stamp)
@@ -319,21 +329,48 @@ class Recognizer:
             return self._emit(g)
         return self._emit(Gesture(label, "sg", conf, block.start_ns, stop_ns, now_ns))
 
-    def _dynamic_end(self, start_ns: int, stop_ns: int, now_ns: int) -> list[Gesture]:
-        seconds = (stop_ns - start_ns) / 1e9
-        if not self.config.dg_min_s <= seconds <= self.config.dg_max_s:
-            if seconds > self.config.dg_max_s:
+    def _dg_span(self, start_ns: int, stop_ns: int) -> bool:
+        return self.config.dg_min_s <= (stop_ns - start_ns) / 1e9 <= self.config.dg_max_s
+
+    def _dynamic_end(self, block: _Block, stop_ns: int, now_ns: int) -> list[Gesture]:
+        if not self._dg_span(block.start_ns, stop_ns):
+            if (stop_ns - block.start_ns) / 1e9 > self.config.dg_max_s:
                 self._composed = None
             return []
+        if block.emitted:  # decided at its early end
+            return []
+        g = self._classify_dynamic(block.start_ns, stop_ns, now_ns)
+        return [] if g is None else self._dg_found(g)
+
+    def _early_end(self, block: _Block, stamp: int) -> list[Gesture]:
+        """The motion has been still for ``early_end_s``: the DG up to where the stillness began,
+        now if it is confident, else nothing (eq. 1's end decides). One classification per stillness."""
+        frames = max(1, round(self.config.early_end_s * self.layout.rate_hz))
+        if block.emitted or frames >= self.w or self.motion.still_frames != frames:
+            return []
+        stop_ns = max(self._stamps[-frames], block.start_ns)  # the first still frame
+        if not self._dg_span(block.start_ns, stop_ns):
+            return []
+        g = self._classify_dynamic(block.start_ns, stop_ns, stamp)
+        if g is not None and g.confidence < self.config.early_confidence:
+            return []
+        block.emitted = True
+        return [] if g is None else self._dg_found(g)
+
+    def _classify_dynamic(self, start_ns: int, stop_ns: int, now_ns: int) -> Gesture | None:
+        """The DG of ``[start_ns, stop_ns)``; None (counted) if a site was missing for all of it."""
         rec = self._recording(start_ns, stop_ns)
         try:
             x = dg_vector(rec, start_ns, stop_ns, self.spec, self.eta)
         except UserError:  # a site was missing for the whole block (a dropout): no gesture
             self.counters.incomplete += 1
             self._composed = None
-            return []
+            return None
         labels, conf = self.bundle.predict("dg", x)
-        g = Gesture(str(labels[0]), "dg", float(conf[0]), start_ns, stop_ns, now_ns)
+        return Gesture(str(labels[0]), "dg", float(conf[0]), start_ns, stop_ns, now_ns)
+
+    def _dg_found(self, g: Gesture) -> list[Gesture]:
+        """A classified DG block: a confident one may begin a composed gesture; emit it if it passes."""
         if g.confidence >= self.config.min_confidence:
             self._composed = _Composed(g)
         return self._emit(g)

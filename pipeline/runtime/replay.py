@@ -8,6 +8,7 @@ what a deploy on that recording would have recognised, with no offline shortcut.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,26 +23,41 @@ FRAME_S = 0.04  # the live loop's pass (pipeline.runtime.deploy.DeployConfig.fra
 
 @dataclass(frozen=True)
 class Replayed:
-    """What the recognizer emitted on one recording, with the recording and its counters."""
+    """What the recognizer emitted on one recording, with the recording, its counters, and the wall
+    time of each batch's ``push``."""
 
     recording: Recording
     gestures: tuple[Gesture, ...]
     counters: Counters
     config: RecognizerConfig
+    push_s: tuple[float, ...] = ()
 
 
 def replay(path: str | Path, bundle: Bundle, thresholds: dict[str, float], w: int, k_s: float, mapping: Mapping,
            config: RecognizerConfig = RecognizerConfig(), frame_s: float = FRAME_S) -> Replayed:
     """Every gesture the live recognizer emits on ``path``, frame batch by frame batch."""
+    return replay_configs(path, bundle, thresholds, w, k_s, mapping, (config,), frame_s)[0]
+
+
+def replay_configs(path: str | Path, bundle: Bundle, thresholds: dict[str, float], w: int, k_s: float,
+                   mapping: Mapping, configs: tuple[RecognizerConfig, ...], frame_s: float = FRAME_S) -> tuple[Replayed, ...]:
+    """:func:`replay` with one recognizer per config, all fed the same batches in one pass (the
+    recording is read once), e.g. a baseline and a method compared in the same run."""
     source = ReplaySource(path)
     source.connect()
     bundle.check_layout(source.layout.to_dict(), source.name)
     mapping.check({k: list(v) for k, v in bundle.labels.items()})
-    live = live_config(config, mapping, source.has_uwb)
-    recognizer = Recognizer(bundle, source.layout, thresholds, w, k_s, live)
-    found: list[Gesture] = []
+    live = [live_config(c, mapping, source.has_uwb) for c in configs]
+    recognizers = [Recognizer(bundle, source.layout, thresholds, w, k_s, c) for c in live]
+    found: list[list[Gesture]] = [[] for _ in configs]
+    costs: list[list[float]] = [[] for _ in configs]
     until = source.now_ns()
     while not source.exhausted:
         until += int(frame_s * 1e9)
-        found += recognizer.push(source.read(until))
-    return Replayed(source.recording, tuple(found), recognizer.counters, live)
+        batch = source.read(until)
+        for recognizer, gestures, cost in zip(recognizers, found, costs):
+            t = time.perf_counter()
+            gestures += recognizer.push(batch)
+            cost.append(time.perf_counter() - t)
+    return tuple(Replayed(source.recording, tuple(g), r.counters, c, tuple(t))
+                 for r, g, c, t in zip(recognizers, found, live, costs))

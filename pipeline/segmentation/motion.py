@@ -92,6 +92,11 @@ class OnlineMotion:
     def reset(self) -> None:
         self._since = self.w  # frames since the last exceedance; >= w means static
 
+    @property
+    def still_frames(self) -> int:
+        """Frames since the last exceedance: the current stillness, in frames (static once >= w)."""
+        return self._since
+
     def update(self, frame: np.ndarray) -> bool:
         values = np.asarray(frame, dtype=float).tolist()
         if len(values) != len(self._bound):
