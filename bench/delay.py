@@ -174,7 +174,7 @@ def table(name: str, runs: list[dict[str, list[Tally]]], names: tuple[str, str])
             lines.append(f"| {group} | {method} | {100 * t.f1:.1f} | {t.hits} / {t.false} / {t.missed} | "
                          f"{lat[0]:.0f} / {lat[1]:.0f} | {cost[0]:.3f} / {cost[1]:.3f} |")
         (f0, l0, c0), (f1, l1, c1) = cells
-        lines.append(f"| {group} | early / eq. 1 | {f1 - f0:+.1%} (difference) | | {l1[0] / l0[0]:.2f} / {l1[1] / l0[1]:.2f} | "
+        lines.append(f"| {group} | early / eq. 1 | {100 * (f1 - f0):+.1f} points | | {l1[0] / l0[0]:.2f} / {l1[1] / l0[1]:.2f} | "
                      f"{c1[0] / c0[0]:.2f} / {c1[1] / c0[1]:.2f} |")
     return lines + [""]
 
