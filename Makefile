@@ -24,6 +24,7 @@ repro: install
 demo: repro
 	@echo; echo "== Table 1: segmentation error (paper section 4.3) =="; sed -n '/^## calibrated on/,/^Paper/p' artifacts/reports/segmentation.md
 	@echo; echo "== Table 2: classification accuracy, hri next to the paper (section 4.4) =="; sed -n '/^## Accuracy/,/^## Timing/p' artifacts/reports/eval.md | sed '$$d'
+	@echo; echo "== Gestures from the stream: the bundle live on every subject's shift (hri eval stream) =="; sed -n '/^| subject/,$$p' artifacts/reports/stream.md
 	$(BIN)/hri bundle inspect artifacts/bundles/hri-1.0.0.onnx
 	$(BIN)/hri bundle verify artifacts/bundles/hri-1.0.0.onnx
 	rm -f artifacts/deploy/bring-tool.jsonl artifacts/deploy/bring-tool.summary.json artifacts/deploy/iiwa-delivered.png  # deploy never overwrites

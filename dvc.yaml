@@ -170,6 +170,27 @@ stages:
     outs:
       - artifacts/bundles
 
+  stream:  # the bundle live on every subject's shift: false activations during work, the commands, latency
+    cmd: hri eval stream recordings/A/shift.mcap recordings/B/shift.mcap recordings/C/shift.mcap recordings/D/shift.mcap recordings/E/shift.mcap recordings/F/shift.mcap recordings/G/shift.mcap --bundle artifacts/bundles/hri-1.0.0.onnx
+    deps:
+      - artifacts/bundles
+      - recordings/A/shift.mcap
+      - recordings/B/shift.mcap
+      - recordings/C/shift.mcap
+      - recordings/D/shift.mcap
+      - recordings/E/shift.mcap
+      - recordings/F/shift.mcap
+      - recordings/G/shift.mcap
+      - pipeline/runtime
+      - pipeline/evaluation
+    outs:
+      - artifacts/reports/stream.md
+      - artifacts/reports/stream.json
+      - artifacts/reports/stream
+    metrics:
+      - artifacts/reports/stream-metrics.json:
+          cache: false
+
 plots:
   - artifacts/reports/confusion/eval-sg-mlp.json:
       template: confusion
