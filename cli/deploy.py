@@ -75,6 +75,8 @@ def deploy_cmd(
     realtime: bool | None = typer.Option(None, "--realtime/--fast", help="Pace a simulated source by the clock (default: real time, fast with --script)."),
     duration: float | None = typer.Option(None, "--duration", min=0.0, help="Stop after this many seconds of runtime."),
     zone: float = typer.Option(1.0, "--zone", help="Interaction zone radius around the robot base, m (inf: no gate)."),
+    early_end: float | None = typer.Option(None, "--early-end", min=0.0, help="Seconds of stillness after which a DG the classifier "
+                                           "is sure of is emitted (default 0.25; 0: at eq. 1's end only, the paper's delay)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the simulated worker."),
     trust: list[Path] = typer.Option([], "--trust", help="A trusted public key (PEM; repeatable), besides the workspace's trust/*.pub."),
     allow_unsigned: bool = typer.Option(False, "--allow-unsigned", help="Let a real robot run a bundle that is unsigned or signed by an untrusted key."),
@@ -93,7 +95,8 @@ def deploy_cmd(
     from pipeline.runtime.launch import DeployOptions, deploy
 
     options = DeployOptions(bundle, source, driver, uwb, subject, robot, tasks, gestures, calibration, script, sequence, speech,
-                            screen, screen_port, record, log, snapshot, realtime, duration, zone, seed, tuple(trust), allow_unsigned)
+                            screen, screen_port, record, log, snapshot, realtime, duration, zone, seed, tuple(trust), allow_unsigned,
+                            early_end)
     result = deploy(workspace(), options, on_log=_show, on_ready=_ready, on_warning=_warn)
     if result.interrupted:
         console.print("interrupted: robot stopped")

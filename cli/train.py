@@ -133,6 +133,8 @@ def eval_stream(
     seed: int | None = typer.Option(None, "--seed", help="With --leave-subject-out: seed of the held-out heads (train.seed)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds (default: the bundle's)."),
     zone: float = typer.Option(1.0, "--zone", help="Interaction zone radius, m, as hri deploy (inf: no gate; no gate either for recordings without UWB)."),
+    early_end: float | None = typer.Option(None, "--early-end", min=0.0, help="Seconds of stillness after which a DG the classifier "
+                                           "is sure of is emitted, as hri deploy (0: at eq. 1's end only, the paper's delay)."),
     tolerance: float = typer.Option(0.5, "--tolerance", min=0.0, help="A hit's block may lie this many seconds outside the truth block."),
     timelines: bool = typer.Option(True, "--timelines/--no-timelines", help="A PNG per recording: truth against emitted gestures."),
 ) -> None:
@@ -156,7 +158,7 @@ def eval_stream(
     from pipeline.runtime.tasks import load_mapping
 
     p = params()
-    setup = StreamSetup(load_mapping(gestures), RecognizerConfig(zone_m=zone), tuple(x for x in (order or "").split(",") if x),
+    setup = StreamSetup(load_mapping(gestures), RecognizerConfig.from_options(zone, early_end), tuple(x for x in (order or "").split(",") if x),
                         tolerance, calibration)
     from pipeline.training import STORABLE
 

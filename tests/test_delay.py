@@ -23,10 +23,11 @@ from pipeline.segmentation.features import feature_names
 
 CONFIRM = 5  # frames: 0.2 s at 25 Hz
 EARLY = RecognizerConfig(early_end_s=CONFIRM / LAYOUT.rate_hz, early_confidence=0.9)
+EQ1 = RecognizerConfig(early_end_s=None)  # the paper's: a DG is known at eq. 1's end only
 LEAD = 5  # still frames before the first motion (a pose too short for an SG)
 
 
-def run(moving: list[bool], config: RecognizerConfig = RecognizerConfig(), confidence: float = 0.95) -> list[Gesture]:
+def run(moving: list[bool], config: RecognizerConfig = EQ1, confidence: float = 0.95) -> list[Gesture]:
     thresholds = {name: 0.1 for name in feature_names(LAYOUT)}
     r = Recognizer(FakeBundle(confidence), LAYOUT, thresholds, W, 3.0, config)
     return [g for b in batches(moving) for g in r.push(b)]
@@ -72,7 +73,7 @@ def test_a_block_emitted_early_is_not_emitted_again_when_motion_resumes_within_w
 def test_below_the_early_confidence_eq_1_decides(confidence):
     """Not sure enough at the confirmation: nothing then, and eq. 1's end emits as without early end."""
     moving = [False] * LEAD + [True] * 75 + [False] * (W + 5)
-    assert run(moving, EARLY, confidence) == run(moving, RecognizerConfig(), confidence) != []
+    assert run(moving, EARLY, confidence) == run(moving, EQ1, confidence) != []
 
 
 def test_outside_the_dg_gates_nothing_is_emitted_early():
@@ -82,11 +83,10 @@ def test_outside_the_dg_gates_nothing_is_emitted_early():
 
 @settings(max_examples=8, deadline=None)
 @given(st.lists(st.tuples(st.booleans(), st.integers(1, 70)), min_size=1, max_size=6))
-def test_off_by_default_gives_eq_1_events_exactly(runs):
-    """The default config and an early end that is never sure enough emit the same events."""
+def test_an_early_end_never_sure_enough_gives_eq_1_events_exactly(runs):
+    """Eq. 1 alone and an early end that is never sure enough emit the same events."""
     moving = [m for m, n in runs for _ in range(n)] + [False] * (W + 5)
     never = replace(EARLY, early_confidence=1.0)
-    assert RecognizerConfig().early_end_s is None
     assert run(moving, never, 0.95) == run(moving)
 
 
@@ -101,7 +101,7 @@ class ServedBundle(FakeBundle):
 
 def test_configs_replayed_in_one_pass_are_each_what_their_own_replay_gives(technaid_file):
     thresholds = {name: 0.1 for name in feature_names(LAYOUT)}
-    configs = (RecognizerConfig(), EARLY)
+    configs = (EQ1, EARLY)
     together = replay_configs(technaid_file.path, ServedBundle(), thresholds, W, 3.0, Mapping({}, "none"), configs)
     for config, r in zip(configs, together):
         alone = replay(technaid_file.path, ServedBundle(), thresholds, W, 3.0, Mapping({}, "none"), config)

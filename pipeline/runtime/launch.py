@@ -53,6 +53,7 @@ class DeployOptions:
     seed: int
     trust: tuple[Path, ...] = ()
     allow_unsigned: bool = False
+    early_end: float | None = None
 
 
 @dataclass(frozen=True)
@@ -153,7 +154,7 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
     made = [d for d in (*log_path.parents, folder, *folder.parents) if not d.exists()]  # deepest first
     log_path.parent.mkdir(parents=True, exist_ok=True)
     target, writer = _recording(ws, o, who, b, src, live) if o.record else (None, None)
-    config = DeployConfig(RecognizerConfig(zone_m=o.zone), max_s=o.duration)
+    config = DeployConfig(RecognizerConfig.from_options(o.zone, o.early_end), max_s=o.duration)
     interrupted = False
     try:
         transcript = open(log_path, "x")  # exclusive: a file that appeared since the check stays as it is

@@ -13,7 +13,7 @@ block w - 1 frames after the motion did (eq. 1; the block is dated back by that 
   when it ends; shorter ones are transitions and IGTs, longer ones walking. A start pose held
   for less than the window (w frames) joins the transition before it to the DG's block, as in
   the motion-segmented training data.
-- **Early end** (``early_end_s``, off by default): a dynamic block still for ``early_end_s``
+- **Early end** (``early_end_s``, 0.25 s by default; None: eq. 1 only): a dynamic block still for ``early_end_s``
   (far less than the window) is classified once, up to where the stillness began, and its DG
   is emitted at once if it lies within the DG gates and is at least ``early_confidence``
   sure; otherwise eq. 1's end decides as above. A block is decided once: motion resuming
@@ -86,8 +86,8 @@ class RecognizerConfig:
     zone_m: float = 1.0
     buffer_s: float = 15.0
     immediate: tuple[str, ...] = ()
-    early_end_s: float | None = None  # None: a DG is known at eq. 1's end only
-    early_confidence: float = 0.9
+    early_end_s: float | None = 0.25  # None: a DG is known at eq. 1's end only
+    early_confidence: float = 0.95
 
     def for_bundle(self, bundle: Bundle) -> RecognizerConfig:
         """The length gates left None filled from the bundle's manifest ``gates`` (fitted to its
@@ -95,6 +95,13 @@ class RecognizerConfig:
         a gate given explicitly stays."""
         shipped = bundle.manifest.get("gates") or {}
         return replace(self, **{k: shipped.get(k, default) for k, default in DEFAULT_GATES.items() if getattr(self, k) is None})
+
+    @classmethod
+    def from_options(cls, zone_m: float, early_end_s: float | None) -> RecognizerConfig:
+        """The config of ``hri deploy``'s and ``hri eval stream``'s options: ``early_end_s`` None
+        keeps the default, 0 switches the early end off (a DG is known at eq. 1's end only)."""
+        config = cls(zone_m=zone_m)
+        return config if early_end_s is None else replace(config, early_end_s=early_end_s or None)
 
 
 def live_config(config: RecognizerConfig, mapping: Mapping, has_uwb: bool, bundle: Bundle) -> RecognizerConfig:
