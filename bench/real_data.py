@@ -1,6 +1,6 @@
 """hri on two public datasets, through its own commands: EAAI inertial gestures and UC2017 static gestures.
 
-Usage: .venv/bin/python bench/real_data.py [--shared ../shared/datasets] [--out artifacts/real-data] [--seeds 0,1,2]
+Usage: .venv/bin/python bench/real_data.py [--shared ../shared/datasets] [--out artifacts/real-data] [--seeds 0,1,2] [--stream-only]
 
 EAAI (20 subjects x 10 continuous recordings, gestures 1..9 in order, no labels): subjects 1-10
 are the development subjects, on which every design choice is made from now on; 11-20 are the
@@ -146,21 +146,47 @@ def eaai(shared: Path, ws: Path, seeds: list[int]) -> dict:
 STREAM_FIGURES = {"f1": "event F1", "precision": "precision", "recall": "recall", "exact": "recordings exactly G1..G9"}
 
 
+#: The live recognizer's DG end, as ``hri eval stream --early-end`` takes it: the paper's eq. 1, and hri's default.
+STREAM_VARIANTS = {"eq. 1 (paper)": "0", "early end 0.25 s (hri)": "0.25"}
+
+
 def stream_loso(ws: Path, seeds: list[int]) -> dict:
     """End to end, every recording counted: ``hri eval stream --leave-subject-out`` on the
     development subjects 6-10 and the test subjects 11-20, each replayed through the live
-    recognizer on a bundle (CNN) made without that subject, once per seed of its training."""
+    recognizer on a bundle (CNN) made without that subject, once per seed of its training and
+    per variant of the DG end (the paper's eq. 1 and the early end, in the same run)."""
     recordings = [p for s in DEVELOPMENT[5:] + TEST for p in sorted((ws / "recordings" / s).glob("*.mcap"))]
-    runs = []
-    for seed in seeds:
-        hri(ws, "eval", "stream", "--leave-subject-out", "--model", "cnn", "--seed", str(seed), "--gestures", "eaai",
-            "--no-timelines", *recordings)
-        runs.append(json.loads((ws / "artifacts" / "reports" / "stream-loso.json").read_text()))
-    out: dict = {"recordings": len(recordings), "seeds": seeds}
-    for group, members in (("development", DEVELOPMENT[5:]), ("test", TEST)):
-        pooled = [pool([r["summary"]["subjects"][s] for s in members]) for r in runs]
-        out[group] = {key: _spread([p[key] for p in pooled]) for key in (*STREAM_FIGURES, "latency_p50_s", "latency_p99_s")}
+    out: dict = {"recordings": len(recordings), "seeds": seeds, "variants": {}}
+    for variant, early_end in STREAM_VARIANTS.items():
+        runs = []
+        for seed in seeds:
+            hri(ws, "eval", "stream", "--leave-subject-out", "--model", "cnn", "--seed", str(seed), "--gestures", "eaai",
+                "--early-end", early_end, "--no-timelines", *recordings)
+            runs.append(json.loads((ws / "artifacts" / "reports" / "stream-loso.json").read_text()))
+        groups = {}
+        for group, members in (("development", DEVELOPMENT[5:]), ("test", TEST)):
+            pooled = [pool([r["summary"]["subjects"][s] for s in members]) for r in runs]
+            groups[group] = {key: _spread([p[key] for p in pooled]) for key in (*STREAM_FIGURES, "latency_p50_s", "latency_p99_s")}
+        out["variants"][variant] = groups
     return out
+
+
+def stream_markdown(stream: dict) -> list[str]:
+    """The stream figures per variant: development and test subjects, mean ± sd over the seeds."""
+    lines = [("`hri eval stream --leave-subject-out --model cnn --gestures eaai --early-end E`: every recording of "
+              "subjects 6–20 replayed through the live recognizer (deploy's 40 ms batches) on a calibration and CNN "
+              "bundle made without its subject; the emitted labels aligned with G1..G9 by edit distance; none dropped "
+              f"for being cut wrong. Mean ± sd over training seeds {stream['seeds']}; latency from the end of the "
+              "motion the offline segmentation finds (p99: the worst subject's)."), "",
+             "| figure | " + " | ".join(f"{v}: subjects 6–10 | **{v}: 11–20**" for v in stream["variants"]) + " |",
+             "|---" * (1 + 2 * len(stream["variants"])) + "|"]
+    cells = lambda key, fmt: [c for g in stream["variants"].values() for c in (fmt(g["development"][key]), f"**{fmt(g['test'][key])}**")]  # noqa: E731
+    for key, name in STREAM_FIGURES.items():
+        lines.append(f"| {name} % | " + " | ".join(cells(key, _pct)) + " |")
+    for q in ("p50", "p99"):
+        ms = lambda s: f"{1e3 * s['mean']:.0f} ± {1e3 * s['sd']:.0f}"  # noqa: E731
+        lines.append(f"| latency {q}, ms | " + " | ".join(cells(f"latency_{q}_s", ms)) + " |")
+    return lines
 
 
 def pool(subjects: list[dict]) -> dict:
@@ -234,16 +260,7 @@ def markdown(e: dict, u: dict, seconds: float) -> str:
                      f"**{cut('test', 'test subjects 11–20')}**"]) + ".",
         (f"- Dataset: the {e['dataset']['recordings_used']} recordings (all subjects) cut into exactly 9, blocks labelled "
          f"G1..G9 by order (`hri dataset build --segmentation order`), {e['dataset']['samples']} DG samples of 42 frames x 10 channels."),
-        "", "### Gestures from the stream, end to end", "",
-        ("`hri eval stream --leave-subject-out --model cnn --gestures eaai`: every recording of subjects 6–20 replayed "
-         "through the live recognizer (deploy's 40 ms batches) on a calibration and CNN bundle made without its subject; "
-         "the emitted labels aligned with G1..G9 by edit distance; none dropped for being cut wrong. Mean ± sd over "
-         f"training seeds {seeds}."), "",
-        "| figure | development subjects 6–10 | **test subjects 11–20** |", "|---|---|---|",
-        *[f"| {name} % | {_pct(e['stream']['development'][key])} | **{_pct(e['stream']['test'][key])}** |"
-          for key, name in STREAM_FIGURES.items()],
-        *[f"| latency {q} (ms; p99: worst subject) | {1e3 * e['stream']['development'][f'latency_{q}_s']['mean']:.0f} | "
-          f"**{1e3 * e['stream']['test'][f'latency_{q}_s']['mean']:.0f}** |" for q in ("p50", "p99")],
+        "", "### Gestures from the stream, end to end", "", *stream_markdown(e["stream"]),
         "", "### Leave-subject-out, all models in each `hri eval` run", "",
         *_table(e["models"], {"development": "subjects 1–10, mean %", "test": "subjects 11–20, mean %"}, "subject"), "",
         (f"The CNN's per-sample cost against MiniRocket's, measured in the same run: {ratio['median']:.0f}x cheaper "
@@ -268,8 +285,23 @@ def main() -> None:
     parser.add_argument("--shared", type=Path, default=ROOT.parent / "shared" / "datasets", help="the shared datasets folder")
     parser.add_argument("--out", type=Path, default=ROOT / "artifacts" / "real-data", help="workspaces of the two datasets")
     parser.add_argument("--seeds", default="0,1,2", help="seeds of every trained model, comma-separated (at least 3 for a spread)")
+    parser.add_argument("--stream-only", action="store_true", help="Only the stream figures, on the EAAI workspace a "
+                        "full run left in --out (written to artifacts/reports/real-data-stream.{md,json})")
     args = parser.parse_args()
     seeds = [int(x) for x in args.seeds.split(",") if x]
+    reports = ROOT / "artifacts" / "reports"
+    if args.stream_only:
+        if not (args.out / "eaai" / "artifacts" / "datasets" / "dg.parquet").is_file():
+            sys.exit(f"no EAAI workspace in {args.out / 'eaai'}: run the whole benchmark once first")
+        start = time.perf_counter()
+        stream = stream_loso(args.out / "eaai", seeds)
+        text = "\n".join(["# EAAI: gestures from the stream", "",
+                          f"Measured by `.venv/bin/python bench/real_data.py --stream-only` in {(time.perf_counter() - start) / 60:.1f} min.",
+                          "", *stream_markdown(stream), ""])
+        write_atomic(reports / "real-data-stream.md", lambda tmp: tmp.write_text(text))
+        write_json(reports / "real-data-stream.json", stream)
+        print(text)
+        return
     for folder in ("eaai-inertial-gestures", "uc2017-static"):
         if not (args.shared / folder).is_dir():
             sys.exit(f"dataset folder not found: {args.shared / folder} (pass --shared)")
@@ -278,7 +310,6 @@ def main() -> None:
     u = uc2017(args.shared, args.out / "uc2017", seeds)
     seconds = time.perf_counter() - start
     text = markdown(e, u, seconds)
-    reports = ROOT / "artifacts" / "reports"
     write_atomic(reports / "real-data.md", lambda tmp: tmp.write_text(text))
     write_json(reports / "real-data.json", {"eaai": e, "uc2017": u, "seconds": seconds})
     print(text)
