@@ -221,7 +221,7 @@ class Recognizer:
         self._composed: _Composed | None = None
         self.zone_since_ns: int | None = None  # the tag has been in the zone since then
         self.counters = Counters()
-        self._last_row: dict[str, np.ndarray] = {}
+        self._last_row: dict[str, bytes] = {}  # each site's last reading, as bytes
         self._repeats: dict[str, int] = {}
 
     # -- input ------------------------------------------------------------------------------
@@ -256,16 +256,15 @@ class Recognizer:
     def _frozen(self, b: ImuBatch) -> np.ndarray:
         """Frames of a site that repeat its previous frame exactly, the ``FROZEN_FRAMES``-th time or
         later in a row: a stuck sensor or hub, not a still worker (real readings always carry noise)."""
-        data = np.column_stack([a for a in (b.quat, b.gyr, b.acc) if a is not None])
-        previous = self._last_row.get(b.site)
-        same = np.r_[previous is not None and np.array_equal(previous, data[0], equal_nan=True),
-                     (data[1:] == data[:-1]).all(axis=1)]
-        run = self._repeats.get(b.site, 0)
-        out = np.empty(len(data), bool)
-        for i, repeat in enumerate(same):
-            run = run + 1 if repeat else 0
+        arrays = [a for a in (b.quat, b.gyr, b.acc) if a is not None]
+        previous, run = self._last_row.get(b.site), self._repeats.get(b.site, 0)
+        out = np.empty(len(b), bool)
+        for i in range(len(b)):  # a batch holds a frame or two: bytes compare faster than numpy calls
+            row = b"".join(a[i].tobytes() for a in arrays)
+            run = run + 1 if row == previous else 0
             out[i] = run >= FROZEN_FRAMES
-        self._repeats[b.site], self._last_row[b.site] = run, data[-1].copy()
+            previous = row
+        self._repeats[b.site], self._last_row[b.site] = run, previous
         return out
 
     def _uwb(self, u: UwbBatch) -> None:
