@@ -65,7 +65,7 @@ def build_cmd(
         path = datasets.write(ds, dataset_path(ws, ds.kind))
         rejects = ds.columns.get("label", []).count(datasets.NONE)
         console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features -> {path}"
-                      + (f" ({rejects} of them {datasets.NONE}: blocks of work)" if rejects else ""))
+                      + (f" ({rejects} of them {datasets.NONE}: blocks of work and transitions)" if rejects else ""))
     if segmentation == "order":
         used = len(set(dg_ds.columns["recording"]))
         console.print(f"{used} of {len(recs)} recordings were cut into exactly {len(labels)} dynamic blocks and give samples")

@@ -23,7 +23,9 @@ not gestures (0 for the paper's calibrations: every block counts).
 
 Composed gestures with ground truth add their DG and SG as samples too (``origin`` composed).
 
-Not a gesture (``none``, optional): in recordings with ``work`` steps (ordinary assembly work, the
+Not a gesture (``none``, optional): every dynamic block of the calibrated segmentation that
+overlaps no DG or composed step (the moves into and out of the SGs' poses, which in a stream
+look like short DGs) and, in recordings with ``work`` steps (ordinary assembly work, the
 ``shift`` protocol), every block of the calibrated segmentation that lies inside a work stretch
 and that the live recognizer may classify (static held ``NONE_STATIC_MIN_S``, dynamic lasting
 ``NONE_DYNAMIC_S``: wider than the gates a bundle fits to its gesture blocks, 0.57 s and
@@ -37,6 +39,7 @@ are samples too, of ``origin`` command (a command given between work).
 from __future__ import annotations
 
 import json
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -123,12 +126,17 @@ def _stretches(rec: Recording, kind: str) -> list[tuple[int, int]]:
 
 
 def none_blocks(rec: Recording, calibration) -> list[GestureBlock]:
-    """The segmentation's blocks inside work stretches that the live recognizer would classify,
-    labelled ``none`` (repetition: the stretch's number, from 1)."""
+    """The segmentation's blocks the live recognizer would classify that are no gesture, labelled
+    ``none``: every block inside a work stretch (``origin`` work, repetition: the stretch's number,
+    from 1), and every dynamic block that overlaps no DG or composed step, such as the moves into
+    and out of an SG's pose (``origin`` transition, repetition 0), evenly spaced at most as many as
+    the recording's most prompted DG has steps, so that ``none`` stays about one class's size."""
     stretches = _stretches(rec, "work")
-    if not stretches:
+    dg_steps = [_span(a) for a in rec.annotations if a.kind in ("dg", "composed")]
+    prompted = any(a.kind in ("sg", "dg", "composed") for a in rec.annotations)
+    if not stretches and not prompted:
         return []
-    out = []
+    out, moves = [], []
     for a, b, dynamic in _motion_spans(rec, calibration):
         seconds = (b - a) / 1e9
         if not (NONE_DYNAMIC_S[0] <= seconds <= NONE_DYNAMIC_S[1] if dynamic else seconds >= NONE_STATIC_MIN_S):
@@ -136,7 +144,12 @@ def none_blocks(rec: Recording, calibration) -> list[GestureBlock]:
         inside = [i for i, (s, e) in enumerate(stretches, 1) if s <= a and b <= e]
         if inside:
             out.append(GestureBlock("dg" if dynamic else "sg", NONE, inside[0], a, b, "work"))
-    return out
+        elif dynamic and prompted and not any(_overlap(a, b, s, e) > 0 for s, e in dg_steps):
+            moves.append(GestureBlock("dg", NONE, 0, a, b, "transition"))
+    per_label = Counter(a.label for a in rec.annotations if a.kind == "dg")
+    cap = max(per_label.values(), default=1)
+    keep = np.unique(np.linspace(0, len(moves) - 1, min(cap, len(moves))).round().astype(int)) if moves else []
+    return out + [moves[i] for i in keep]
 
 
 def _truth(rec: Recording) -> dict[tuple[str, str], list[tuple[int, int]]]:

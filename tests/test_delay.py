@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -107,3 +108,37 @@ def test_configs_replayed_in_one_pass_are_each_what_their_own_replay_gives(techn
         alone = replay(technaid_file.path, ServedBundle(), thresholds, W, 3.0, Mapping({}, "none"), config)
         assert (r.gestures, r.counters, r.config) == (alone.gestures, alone.counters, alone.config)
         assert len(r.push_s) == len(alone.push_s) >= round(10.0 / FRAME_S) - 1 and min(r.push_s) > 0  # one per batch
+
+
+class FirstNone(FakeBundle):
+    """A DG head that calls the first block it sees ``none`` (the move into a start pose), then DG1."""
+
+    def __init__(self) -> None:
+        super().__init__(0.99)
+        self.calls = 0
+
+    def predict(self, kind: str, x):
+        if kind == "dg":
+            self.calls += 1
+            if self.calls == 1:
+                return np.array(["none"]), np.array([0.99])
+        return super().predict(kind, x)
+
+
+def test_an_early_end_that_finds_no_gesture_leaves_the_block_to_go_on():
+    """At the confirmation the block so far is ``none``: nothing is decided, and eq. 1's end
+    emits the DG the whole block is (had it been decided, the DG would be lost)."""
+    moving = [False] * LEAD + [True] * 75 + [False] * (W + 5)
+    thresholds = {name: 0.1 for name in feature_names(LAYOUT)}
+    r = Recognizer(FirstNone(), LAYOUT, thresholds, W, 3.0, EARLY)
+    got = [g for b in batches(moving) for g in r.push(b)]
+    assert [(g.label, g.detected_ns) for g in got] == [("DG1", at(LEAD + 75 + W - 1))]
+
+
+@pytest.mark.parametrize("composed, want", [(("DG1+SG1",), ["DG1", "DG1+SG1"]), (("DG3+SG6",), ["DG1", "SG1"]),
+                                            (None, ["DG1", "DG1+SG1"])])
+def test_a_dg_end_pose_and_sg_are_composed_only_when_composed_names_them(composed, want):
+    """DG, its end pose, a short move, an SG: one composed gesture if it is one of ``composed``
+    (live: the mapping's), else the SG on its own (the worker gave two commands)."""
+    moving = [False] * LEAD + [True] * 75 + [False] * 30 + [True] * 12 + [False] * 30 + [True] * 12 + [False] * (W + 5)
+    assert [g.label for g in run(moving, replace(EQ1, composed=composed), 0.99)] == want

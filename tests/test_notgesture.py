@@ -48,23 +48,29 @@ def test_the_none_blocks_cover_what_the_live_recognizer_may_classify(deploy_work
         assert datasets.NONE_DYNAMIC_S[0] <= gates["dg_min_s"] and gates["dg_max_s"] <= datasets.NONE_DYNAMIC_S[1]
 
 
-def test_every_classifiable_block_inside_work_is_a_none_sample_and_nothing_else(shift):
+def test_every_classifiable_block_of_work_and_every_transition_is_a_none_sample_and_nothing_else(shift):
+    """Inside work: every static block held 0.4 s and dynamic block of 1-8 s. Elsewhere: every
+    dynamic block of 1-8 s that overlaps no DG step (the calibration's motion, the moves into
+    and out of SG7)."""
     rec, cal = shift
     sg, dg = datasets.build([rec], mode="motion", calibrations=lambda s: cal, none=True)
     table, blocks = segment(rec, cal)
     (w0, w1), = [(min(a.start_ns for a in rec.annotations if a.kind == "work"),
                   max(a.stop_ns for a in rec.annotations if a.kind == "work"))]
+    (d0, d1), = [(a.start_ns, a.stop_ns) for a in rec.annotations if a.kind == "dg"]
     stamp = table.stamp_ns
     spans = [(int(stamp[a]), int(stamp[min(b, len(stamp) - 1)]), bool(d)) for a, b, d in zip(blocks.start, blocks.stop, blocks.dynamic)]
-    inside = [(a, b, d) for a, b, d in spans if w0 <= a and b <= w1]
-    want_sg = [(a, b) for a, b, d in inside if not d and b - a >= 0.4e9]
-    want_dg = [(a, b) for a, b, d in inside if d and 1e9 <= b - a <= 8e9]
+    work = [(a, b, d) for a, b, d in spans if w0 <= a and b <= w1]
+    moves = [(a, b) for a, b, d in spans if d and 1e9 <= b - a <= 8e9 and not (w0 <= a and b <= w1) and (b <= d0 or a >= d1)]
+    want_sg = [(a, b) for a, b, d in work if not d and b - a >= 0.4e9]
+    want_dg = sorted([(a, b) for a, b, d in work if d and 1e9 <= b - a <= 8e9] + moves)
     for ds, want in ((sg, want_sg), (dg, want_dg)):
-        got = [(a, b) for a, b, lb in zip(ds.columns["start_ns"], ds.columns["stop_ns"], ds.columns["label"]) if lb == NONE]
+        got = sorted((a, b) for a, b, lb in zip(ds.columns["start_ns"], ds.columns["stop_ns"], ds.columns["label"]) if lb == NONE)
         assert got == want and want
-        assert {(o, lb == NONE) for o, lb in zip(ds.columns["origin"], ds.columns["label"])} == {("work", True), ("command", False)}
+        origins = {(o, lb == NONE) for o, lb in zip(ds.columns["origin"], ds.columns["label"])}
+        assert origins == ({("work", True), ("command", False)} | ({("transition", True)} if ds.kind == "dg" else set()))
         assert sorted(lb for lb in ds.columns["label"] if lb != NONE) == (["SG7"] if ds.kind == "sg" else ["DG1"])
-    assert (len(want_sg), len(want_dg)) == (7, 5)  # this recording and calibration, exactly
+    assert (len(want_sg), len(want_dg) - len(moves), len(moves) > 0) == (7, 5, True)  # this recording and calibration, exactly
 
 
 def test_without_none_the_datasets_are_the_gesture_rows_alone_and_builds_are_byte_identical(shift, tmp_path):
@@ -79,10 +85,12 @@ def test_without_none_the_datasets_are_the_gesture_rows_alone_and_builds_are_byt
         assert datasets.write(a, tmp_path / "a.parquet").read_bytes() == datasets.write(b, tmp_path / "b.parquet").read_bytes()
 
 
-def test_a_recording_without_work_gives_no_none_blocks(shift):
+def test_a_recording_without_work_or_prompts_gives_no_none_blocks_and_without_work_only_transitions(shift):
     rec, cal = shift
     plain = dataclasses.replace(rec, annotations=tuple(a for a in rec.annotations if a.kind != "work"))
-    assert none_blocks(plain, cal) == []
+    assert {b.origin for b in none_blocks(plain, cal)} == {"transition"}
+    bare = dataclasses.replace(rec, annotations=())
+    assert none_blocks(bare, cal) == []
 
 
 def test_none_needs_the_motion_segmentation(shift):
@@ -96,7 +104,7 @@ def test_hri_dataset_build_adds_none_by_default_and_not_with_no_none(shift):
     ws = rec.path.parents[2]
     save_calibration(Workspace(ws), cal)
     code, out, err = invoke_hri("dataset", "build", "--subjects", "C", cwd=ws)
-    assert code == 0 and "7 of them none" in out and "5 of them none" in out, err
+    assert code == 0 and "7 of them none" in out and "6 of them none" in out, err
     code, out, err = invoke_hri("dataset", "build", "--subjects", "C", "--no-none", cwd=ws)
     assert code == 0 and "none" not in out, err
     assert datasets.load(ws / "artifacts/datasets/sg.parquet").columns["label"] == ["SG7"]
@@ -164,5 +172,5 @@ def test_table2_leaves_out_the_shift_sessions_samples_and_says_how_many():
     assert cells["A"]["n"] == sum(o == "step" and s == "A" and r % 2 == 0 for o, s, r in rows) == 2  # A: its even repetitions
     assert cells["C"]["n"] == sum(o == "step" and s == "C" for o, s, r in rows) == 6
     assert all(set(c["per_class"]) == {"SG1", "SG2"} for c in cells.values())
-    assert result["notes"] == ["SG: the 6 none samples (blocks of work, not a gesture) and 6 commands of shift sessions are "
-                               "left out: the table scores the paper's sessions and classes"]
+    assert result["notes"] == ["SG: the 6 none samples (blocks of work and transitions, not a gesture) and 6 commands of "
+                               "shift sessions are left out: the table scores the paper's sessions and classes"]

@@ -101,7 +101,7 @@ def run(datasets: Mapping[str, Dataset], splits: Sequence[tuple[str, list[str] |
             "params": vars(params)}
 
 
-SHIFT_ORIGINS = ("work", "command")  # the samples of shift sessions (pipeline.datasets)
+SHIFT_ORIGINS = ("work", "command", "transition")  # none samples and shift commands (pipeline.datasets)
 
 
 def _paper_sessions(datasets: Mapping[str, Dataset]) -> tuple[dict[str, Dataset], list[str]]:
@@ -113,8 +113,9 @@ def _paper_sessions(datasets: Mapping[str, Dataset]) -> tuple[dict[str, Dataset]
         keep = ~np.isin(origin, SHIFT_ORIGINS)
         out[kind] = ds if keep.all() else ds.rows(keep)
         if not keep.all():
-            notes.append(f"{kind.upper()}: the {left['work']} none samples (blocks of work, not a gesture) and {left['command']} "
-                         "commands of shift sessions are left out: the table scores the paper's sessions and classes")
+            notes.append(f"{kind.upper()}: the {left['work'] + left['transition']} none samples (blocks of work and transitions, "
+                         f"not a gesture) and {left['command']} commands of shift sessions are left out: the table scores the "
+                         "paper's sessions and classes")
     return out, notes
 
 

@@ -20,7 +20,8 @@ block w - 1 frames after the motion did (eq. 1; the block is dated back by that 
   within w keeps it one block, and eq. 1's end emits nothing for it again. A confirmation of
   w frames or more is eq. 1 itself.
 - A **composed** gesture (Fig. 9: B-DG, DG, E-DG, IGT, SG) is a DG, its E-DG, and then the SG
-  of the next static block, within ``composed_s``; it is emitted as ``DGn+SGm`` instead of the SG.
+  of the next static block, within ``composed_s``; it is emitted as ``DGn+SGm`` instead of the SG
+  when it is one of ``composed`` (live: the mapping's), else the SG is an SG of its own.
 - A block the heads classify ``none`` (not a gesture: a bundle trained on work stretches) is
   dropped, and a composed gesture ending in one.
 - Classifications below ``min_confidence`` are dropped, and so is every gesture whose block
@@ -86,6 +87,7 @@ class RecognizerConfig:
     zone_m: float = 1.0
     buffer_s: float = 15.0
     immediate: tuple[str, ...] = ()
+    composed: tuple[str, ...] | None = None  # the composed gestures to recognise (None: any DG+SG)
     early_end_s: float | None = 0.25  # None: a DG is known at eq. 1's end only
     early_confidence: float = 0.95
 
@@ -106,12 +108,15 @@ class RecognizerConfig:
 
 def live_config(config: RecognizerConfig, mapping: Mapping, has_uwb: bool, bundle: Bundle) -> RecognizerConfig:
     """The gates a live run uses: the bundle's length gates (:meth:`RecognizerConfig.for_bundle`);
-    the mapping's Stop is ``immediate``; a source without a UWB tag has no zone gate
-    (``zone_m = inf``; the robot still moves only with fixes, see :mod:`pipeline.runtime.ssm`).
-    ``hri deploy`` and ``hri eval stream`` both build it here."""
+    the mapping's Stop is ``immediate``; the composed gestures are the mapping's (any other DG, end
+    pose and SG are a DG and an SG, as a worker gives two commands in a row); a source without a
+    UWB tag has no zone gate (``zone_m = inf``; the robot still moves only with fixes, see
+    :mod:`pipeline.runtime.ssm`). ``hri deploy`` and ``hri eval stream`` both build it here."""
     stop = mapping.commands.get("stop", "")
     immediate = (stop,) if stop and "+" not in stop else ()
-    return replace(config.for_bundle(bundle), immediate=immediate, zone_m=config.zone_m if has_uwb else math.inf)
+    composed = tuple(sorted(g for g in mapping.commands.values() if "+" in g))
+    return replace(config.for_bundle(bundle), immediate=immediate, composed=composed,
+                   zone_m=config.zone_m if has_uwb else math.inf)
 
 
 def segmentation_for(bundle: Bundle, calibration: Path | None = None) -> tuple[dict[str, float], int, float]:
@@ -363,9 +368,10 @@ class Recognizer:
         label, conf = found
         if composed and composed.statics == 2:
             self._composed = None
-            g = Gesture(f"{composed.dg.label}+{label}", "composed", min(conf, composed.dg.confidence),
-                        composed.dg.start_ns, stop_ns, now_ns)
-            return self._emit(g)
+            whole = f"{composed.dg.label}+{label}"
+            if self.config.composed is None or whole in self.config.composed:  # else a DG, then an SG
+                return self._emit(Gesture(whole, "composed", min(conf, composed.dg.confidence), composed.dg.start_ns,
+                                          stop_ns, now_ns))
         return self._emit(Gesture(label, "sg", conf, block.start_ns, stop_ns, now_ns))
 
     def _dg_span(self, start_ns: int, stop_ns: int) -> bool:
@@ -393,8 +399,8 @@ class Recognizer:
         if not self._dg_span(block.start_ns, stop_ns):
             return []
         g = self._classify_dynamic(block.start_ns, stop_ns, stamp)
-        if g is not None and g.confidence < self.config.early_confidence:
-            return []
+        if g is not None and (g.confidence < self.config.early_confidence or g.label == NONE):
+            return []  # not sure, or no gesture yet (the move into a DG's start pose): the block goes on
         block.emitted = True
         return [] if g is None else self._dg_found(g)
 
