@@ -10,7 +10,7 @@ The baselines (random forest for SGs, 1-NN DTW and MiniRocket for DGs) run in th
 call on the same split, and MLP and SVM are compared sample by sample (exact McNemar).
 Both score the paper's sessions: the samples of shift sessions (``none``: blocks of work, not a
 gesture; ``command``: a gesture given between work) are left out, and a note says how many;
-what they do live is measured on streams (bench/notgesture.py).
+what they do live is measured on streams (hri eval stream, bench/stream.py).
 """
 
 from __future__ import annotations

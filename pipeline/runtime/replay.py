@@ -44,14 +44,23 @@ def replay_configs(recording: str | Path | Recording, bundle: Bundle, thresholds
                    mapping: Mapping, configs: tuple[RecognizerConfig, ...], frame_s: float = FRAME_S) -> tuple[Replayed, ...]:
     """:func:`replay` with one recognizer per config, all fed the same batches in one pass (the
     recording is read once), e.g. a baseline and a method compared in the same run."""
+    return replay_runs(recording, tuple((bundle, c) for c in configs), thresholds, w, k_s, mapping, frame_s)
+
+
+def replay_runs(recording: str | Path | Recording, runs: tuple[tuple[Bundle, RecognizerConfig], ...],
+                thresholds: dict[str, float], w: int, k_s: float, mapping: Mapping,
+                frame_s: float = FRAME_S) -> tuple[Replayed, ...]:
+    """:func:`replay_configs` with a bundle per recognizer, e.g. bundles trained with and without
+    a class compared in one pass, each push timed beside the others'."""
     source = ReplaySource(recording.path, recording=recording) if isinstance(recording, Recording) else ReplaySource(recording)
     source.connect()
-    bundle.check_layout(source.layout.to_dict(), source.name)
-    mapping.check(bundle.labels, bundle.source)
-    live = [live_config(c, mapping, source.has_uwb, bundle) for c in configs]
-    recognizers = [Recognizer(bundle, source.layout, thresholds, w, k_s, c) for c in live]
-    found: list[list[Gesture]] = [[] for _ in configs]
-    costs: list[list[float]] = [[] for _ in configs]
+    for bundle in {id(b): b for b, _ in runs}.values():
+        bundle.check_layout(source.layout.to_dict(), source.name)
+        mapping.check(bundle.labels, bundle.source)
+    live = [live_config(c, mapping, source.has_uwb, b) for b, c in runs]
+    recognizers = [Recognizer(b, source.layout, thresholds, w, k_s, c) for (b, _), c in zip(runs, live)]
+    found: list[list[Gesture]] = [[] for _ in runs]
+    costs: list[list[float]] = [[] for _ in runs]
     until = source.now_ns()
     while not source.exhausted:
         until += int(frame_s * 1e9)
