@@ -73,7 +73,7 @@ class FeatureSpec:
         if unknown:
             raise _fail(source, unknown[0], f"unknown field (expected {', '.join(known)})")
         sg = data.get("sg", list(cls.sg))
-        if not isinstance(sg, list) or not sg or any(q not in QUANTITY_AXES for q in sg):
+        if not isinstance(sg, list) or not sg or any(not isinstance(q, str) or q not in QUANTITY_AXES for q in sg):
             raise _fail(source, "sg", f"a list of quantities from {', '.join(QUANTITY_AXES)}, got {sg!r}")
         if len(set(sg)) != len(sg):
             raise _fail(source, "sg", "a quantity is listed twice")

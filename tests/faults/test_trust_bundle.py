@@ -444,3 +444,11 @@ def test_graphcheck_finds_every_tensor_and_the_largest_value(original):
     _subgraph_with_external_constant(model)
     assert len(list(graphcheck.tensors(model.graph))) == len(original.graph.initializer) + 2  # both branches' constants
     graphcheck.refuse_huge_values(original, "ok")  # the real heads pass
+
+
+def test_a_feature_spec_quantity_that_is_not_a_name_is_one_line():
+    """Found by the fuzz test above: a list where a quantity's name belongs raised TypeError."""
+    from pipeline.features.spec import FeatureSpec
+
+    with pytest.raises(UserError, match="field 'sg'"):
+        FeatureSpec.from_dict({"sg": [["acc"]]}, "manifest")
