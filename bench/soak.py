@@ -226,8 +226,7 @@ def soak(bundle_path: Path, duration: float, sample_s: float, warmup_s: float, w
     log_path = Path(tmp.name) / "transcript.jsonl"
     with open(log_path, "w") as transcript:
         runtime = Runtime(bundle, source, open_robot(robot_spec, tasks.rel_vel), tasks, mapping, seg["thresholds"],
-                          seg["w"], seg["k_s"], screen=screen, transcript=transcript, script=looping, config=config,
-                          source_name="sim")
+                          seg["w"], seg["k_s"], screen=screen, transcript=transcript, script=looping, config=config)
         samples: list[tuple[float, float]] = [(0.0, rss_mb())]  # (runtime s, RSS MB)
         windows: list[dict] = []
         lag: list[float] = []  # this window's

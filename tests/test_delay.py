@@ -1,7 +1,7 @@
 """The early end of a dynamic gesture (``RecognizerConfig.early_end_s``): a DG block still for the
 confirmation is classified up to where the stillness began and emitted then if confident, long
 before eq. 1's end (w - 1 frames after the motion); a block is emitted once; off, nothing changes;
-and ``replay_configs`` feeds several configs one pass as if each were replayed alone.
+and ``replay_runs`` feeds several configs one pass as if each were replayed alone.
 
 Frames, stand-in bundle and online segmentation are those of test_recognizer_gates: technaid-5
 at 25 Hz, w = 20, a moving frame turns the torso at 1 rad/s, the bundle answers one label.
@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from test_recognizer_gates import LAYOUT, PERIOD_NS, T0_NS, W, FakeBundle, batches
 
 from pipeline.runtime.recognizer import Gesture, Recognizer, RecognizerConfig
-from pipeline.runtime.replay import FRAME_S, replay, replay_configs
+from pipeline.runtime.replay import FRAME_S, replay, replay_runs
 from pipeline.runtime.tasks import Mapping
 from pipeline.segmentation.features import feature_names
 
@@ -103,7 +103,8 @@ class ServedBundle(FakeBundle):
 def test_configs_replayed_in_one_pass_are_each_what_their_own_replay_gives(technaid_file):
     thresholds = {name: 0.1 for name in feature_names(LAYOUT)}
     configs = (EQ1, EARLY)
-    together = replay_configs(technaid_file.path, ServedBundle(), thresholds, W, 3.0, Mapping({}, "none"), configs)
+    bundle = ServedBundle()
+    together = replay_runs(technaid_file.path, tuple((bundle, c) for c in configs), thresholds, W, 3.0, Mapping({}, "none"))
     for config, r in zip(configs, together):
         alone = replay(technaid_file.path, ServedBundle(), thresholds, W, 3.0, Mapping({}, "none"), config)
         assert (r.gestures, r.counters, r.config) == (alone.gestures, alone.counters, alone.config)

@@ -33,7 +33,7 @@ from pipeline.bundle.load import Bundle
 from pipeline.frames import Annotation, Batch
 from pipeline.runtime.link import GestureClient, PrtmLink
 from pipeline.runtime.prtm import Prtm
-from pipeline.runtime.recognizer import Gesture, Recognizer, RecognizerConfig, live_config
+from pipeline.runtime.recognizer import Gesture, RecognizerConfig, live_recognizer
 from pipeline.runtime.robots.base import Robot, RobotError, RobotState
 from pipeline.runtime.safety import DeviceClock, FrameWatchdog, newest_stamp
 from pipeline.runtime.ssm import SpeedSeparation, SsmConfig, link_speed
@@ -86,12 +86,11 @@ class Runtime:
                  thresholds: dict[str, float], w: int, k_s: float, *, speak: Callable[[str], None] | None = None,
                  screen: Any = None, transcript: TextIO | None = None, writer: Any = None,
                  script: ScriptRunner | None = None, sequence_mode: bool = False, config: DeployConfig = DeployConfig(),
-                 source_name: str = "source", on_log: Callable[[dict[str, Any]], None] | None = None,
+                 on_log: Callable[[dict[str, Any]], None] | None = None,
                  snapshot: Any = None):
         self.bundle, self.source, self.robot, self.tasks = bundle, source, robot, tasks
         self.config, self.screen, self.transcript, self.writer, self.script = config, screen, transcript, writer, script
         self.speak = speak or (lambda text: None)
-        self.source_name = source_name
         self.on_log = on_log
         self.snapshot = snapshot
         self.mapping = mapping
@@ -119,10 +118,8 @@ class Runtime:
 
     def start(self) -> None:
         self.source.connect()
-        self.bundle.check_layout(self.source.layout.to_dict(), self.source_name)
-        self.mapping.check(self.bundle.labels, self.bundle.source)
-        self.recognizer_config = live_config(self.config.recognizer, self.mapping, self.source.has_uwb, self.bundle)
-        self.recognizer = Recognizer(self.bundle, self.source.layout, self.thresholds, self.w, self.k_s, self.recognizer_config)
+        self.recognizer = live_recognizer(self.bundle, self.source, self.mapping, self.thresholds, self.w, self.k_s,
+                                          self.config.recognizer)
         self.robot.connect()
         mode = self.robot.state().extra.get("mode")
         self._log("robot", command="connect", **({"mode": mode} if mode else {}))
@@ -142,6 +139,11 @@ class Runtime:
             if part is not None:
                 part.close()
         self.source.close()
+
+    @property
+    def recognizer_config(self) -> RecognizerConfig:
+        """The gates the run recognises with (after ``start()``)."""
+        return self.recognizer.config
 
     @property
     def started(self) -> bool:

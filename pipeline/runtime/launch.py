@@ -163,7 +163,7 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
     with transcript:
         runtime = Runtime(b, src, bot, task_tree, mapping, thresholds, w, k_s, speak=speaker.say, screen=view,
                           transcript=transcript, writer=writer, script=ScriptRunner(worker, src.cue) if worker else None,
-                          sequence_mode=o.sequence, config=config, source_name=o.source, on_log=on_log, snapshot=o.snapshot)
+                          sequence_mode=o.sequence, config=config, on_log=on_log, snapshot=o.snapshot)
         try:
             if warning:
                 on_warning(warning)

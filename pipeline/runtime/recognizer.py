@@ -51,6 +51,7 @@ import math
 from collections import deque
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -130,6 +131,16 @@ def segmentation_for(bundle: Bundle, calibration: Path | None = None) -> tuple[d
     if seg.get("thresholds"):
         return seg["thresholds"], seg["w"], seg["k_s"]
     raise UserError(f"{bundle.source} ships no segmentation thresholds: give --calibration artifacts/calibration/<subject>.json")
+
+
+def live_recognizer(bundle: Bundle, source: Any, mapping: Mapping, thresholds: dict[str, float], w: int, k_s: float,
+                    config: RecognizerConfig) -> Recognizer:
+    """The recognizer of a live run on ``source`` (connected): the bundle checked against the
+    source's layout and the mapping, the gates of :func:`live_config`. ``hri deploy`` and a
+    replay both start here."""
+    bundle.check_layout(source.layout.to_dict(), source.name)
+    mapping.check(bundle.labels, bundle.source)
+    return Recognizer(bundle, source.layout, thresholds, w, k_s, live_config(config, mapping, source.has_uwb, bundle))
 
 
 @dataclass(frozen=True)

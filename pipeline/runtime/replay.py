@@ -2,7 +2,7 @@
 
 The frames come from :class:`~pipeline.sources.replay.ReplaySource` in the batches of the live
 loop (``frame_s``, 40 ms), into a :class:`~pipeline.runtime.recognizer.Recognizer` built with
-the same gates (:func:`~pipeline.runtime.recognizer.live_config`): ``hri eval stream`` scores
+the same checks and gates (:func:`~pipeline.runtime.recognizer.live_recognizer`): ``hri eval stream`` scores
 what a deploy on that recording would have recognised, with no offline shortcut.
 """
 
@@ -14,7 +14,7 @@ from pathlib import Path
 
 from pipeline.bundle.load import Bundle
 from pipeline.recording.reader import Recording
-from pipeline.runtime.recognizer import Counters, Gesture, Recognizer, RecognizerConfig, live_config
+from pipeline.runtime.recognizer import Counters, Gesture, RecognizerConfig, live_recognizer
 from pipeline.runtime.tasks import Mapping
 from pipeline.sources.replay import ReplaySource
 
@@ -37,28 +37,18 @@ def replay(recording: str | Path | Recording, bundle: Bundle, thresholds: dict[s
            mapping: Mapping, config: RecognizerConfig = RecognizerConfig(), frame_s: float = FRAME_S) -> Replayed:
     """Every gesture the live recognizer emits on a recording (a path, or one already read),
     frame batch by frame batch."""
-    return replay_configs(recording, bundle, thresholds, w, k_s, mapping, (config,), frame_s)[0]
-
-
-def replay_configs(recording: str | Path | Recording, bundle: Bundle, thresholds: dict[str, float], w: int, k_s: float,
-                   mapping: Mapping, configs: tuple[RecognizerConfig, ...], frame_s: float = FRAME_S) -> tuple[Replayed, ...]:
-    """:func:`replay` with one recognizer per config, all fed the same batches in one pass (the
-    recording is read once), e.g. a baseline and a method compared in the same run."""
-    return replay_runs(recording, tuple((bundle, c) for c in configs), thresholds, w, k_s, mapping, frame_s)
+    return replay_runs(recording, ((bundle, config),), thresholds, w, k_s, mapping, frame_s)[0]
 
 
 def replay_runs(recording: str | Path | Recording, runs: tuple[tuple[Bundle, RecognizerConfig], ...],
                 thresholds: dict[str, float], w: int, k_s: float, mapping: Mapping,
                 frame_s: float = FRAME_S) -> tuple[Replayed, ...]:
-    """:func:`replay_configs` with a bundle per recognizer, e.g. bundles trained with and without
-    a class compared in one pass, each push timed beside the others'."""
+    """:func:`replay` with one recognizer per (bundle, config), all fed the same batches in one pass
+    (the recording is read once), e.g. a baseline and a method, or bundles trained with and without
+    a class, compared in the same run, each push timed beside the others'."""
     source = ReplaySource(recording.path, recording=recording) if isinstance(recording, Recording) else ReplaySource(recording)
     source.connect()
-    for bundle in {id(b): b for b, _ in runs}.values():
-        bundle.check_layout(source.layout.to_dict(), source.name)
-        mapping.check(bundle.labels, bundle.source)
-    live = [live_config(c, mapping, source.has_uwb, b) for b, c in runs]
-    recognizers = [Recognizer(b, source.layout, thresholds, w, k_s, c) for (b, _), c in zip(runs, live)]
+    recognizers = [live_recognizer(b, source, mapping, thresholds, w, k_s, c) for b, c in runs]
     found: list[list[Gesture]] = [[] for _ in runs]
     costs: list[list[float]] = [[] for _ in runs]
     until = source.now_ns()
@@ -69,5 +59,5 @@ def replay_runs(recording: str | Path | Recording, runs: tuple[tuple[Bundle, Rec
             t = time.perf_counter()
             gestures += recognizer.push(batch)
             cost.append(time.perf_counter() - t)
-    return tuple(Replayed(source.recording, tuple(g), r.counters, c, tuple(t))
-                 for r, g, c, t in zip(recognizers, found, live, costs))
+    return tuple(Replayed(source.recording, tuple(g), r.counters, r.config, tuple(t))
+                 for r, g, t in zip(recognizers, found, costs))
