@@ -55,6 +55,7 @@ from pipeline.features.spec import FeatureSpec
 from pipeline.features.static import sg_vector
 from pipeline.fileio import sha256_file, write_atomic
 from pipeline.frames import Annotation
+from pipeline.protocol import GESTURE_KINDS
 from pipeline.recording.reader import Recording
 
 SCHEMA_VERSION = 1
@@ -133,7 +134,7 @@ def none_blocks(rec: Recording, calibration) -> list[GestureBlock]:
     the recording's most prompted DG has steps, so that ``none`` stays about one class's size."""
     stretches = _stretches(rec, "work")
     dg_steps = [_span(a) for a in rec.annotations if a.kind in ("dg", "composed")]
-    prompted = any(a.kind in ("sg", "dg", "composed") for a in rec.annotations)
+    prompted = any(a.kind in GESTURE_KINDS for a in rec.annotations)
     if not stretches and not prompted:
         return []
     out, moves = [], []

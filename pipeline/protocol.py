@@ -33,6 +33,7 @@ from pipeline.yamlfiles import builtin_names, finite, load
 MAX_STEP_S = 3600.0  # one prompted step; the paper's longest is 12 s
 MAX_REPETITIONS = 10_000  # the paper's protocol repeats each gesture 60 times
 STEP_KINDS = ("ready", "walk", "rest", "calibration-static", "calibration-motion", "sg", "dg", "composed", "work")
+GESTURE_KINDS = ("sg", "dg", "composed")  # the steps that prompt a gesture
 #: What a ``work`` step's worker does (its label): pick parts from bins, drive screws, carry a
 #: box, walk about and turn, talk with the hands, scratch the head now and then.
 WORK_ACTIVITIES = ("bins", "screw", "carry", "walk", "talk", "scratch")

@@ -24,8 +24,8 @@ import numpy as np
 
 from pipeline.evaluation.metrics import wilson
 from pipeline.frames import Annotation
+from pipeline.protocol import GESTURE_KINDS
 
-_STEP_KINDS = ("sg", "dg", "composed")
 
 
 class Emitted(Protocol):
@@ -102,7 +102,7 @@ def _step_events(annotations: Sequence[Annotation]) -> list[TruthEvent | None]:
         return max(found, key=overlap, default=None)
 
     events: list[TruthEvent | None] = []
-    for step in (a for a in annotations if a.kind in _STEP_KINDS):
+    for step in (a for a in annotations if a.kind in GESTURE_KINDS):
         if step.kind == "composed":
             dg_label, sg_label = step.label.split("+")
             dg, sg = block("dynamic", dg_label, step), block("static", sg_label, step)

@@ -32,6 +32,7 @@ from pipeline.bundle.load import Bundle, load as load_bundle
 from pipeline.errors import UserError
 from pipeline.evaluation import stream
 from pipeline.recording.reader import Recording
+from pipeline.protocol import GESTURE_KINDS
 from pipeline.runtime.recognizer import Gesture, RecognizerConfig, segmentation_for
 from pipeline.runtime.replay import Replayed, replay
 from pipeline.runtime.tasks import Mapping
@@ -40,7 +41,6 @@ from pipeline.segmentation.features import motion_features
 from pipeline.segmentation.motion import OfflineMotion
 from pipeline.workspace import Workspace
 
-STEP_KINDS = ("sg", "dg", "composed")
 
 
 @dataclass(frozen=True)
@@ -95,20 +95,28 @@ def events(gestures: tuple[Gesture, ...]) -> tuple[Gesture, ...]:
     return tuple(g for g in gestures if not (g.kind == "dg" and (g.label, g.start_ns) in completed))
 
 
+def has_steps(rec: Recording, setup: StreamSetup) -> bool:
+    """Is ``rec`` scored on its prompted steps (else on ``setup.order``)? One line if it can be neither."""
+    if any(a.kind in GESTURE_KINDS for a in rec.annotations):
+        return True
+    if not setup.order:
+        raise UserError(f"{rec.path} has no gesture steps to score against; for recordings of gestures in a known "
+                        "order give --order, e.g. --order G1,G2,G3")
+    return False
+
+
 def score(rec: Recording, bundle: Bundle, setup: StreamSetup) -> Scored:
     """Replay one recording on ``bundle`` and score what it emitted."""
     thresholds, w, k_s = segmentation_for(bundle, setup.calibration)
     replayed = replay(rec, bundle, thresholds, w, k_s, setup.mapping, setup.config)
     shown = events(replayed.gestures)
-    if any(a.kind in STEP_KINDS for a in rec.annotations):
+    if has_steps(rec, setup):
         truth = tuple(stream.truth_events(rec.annotations))
         work = tuple(stream.work_spans(rec.annotations))
         result = stream.score_blocks(truth, shown, work, setup.tolerance_s)
-    elif setup.order:
+    else:
         truth, work = (), ()
         result = stream.score_order(setup.order, shown, motion_ends(rec, thresholds, w, k_s, shown))
-    else:
-        raise UserError(f"{rec.path} has no gesture steps to score against; give --order")
     return Scored(replayed, shown, truth, work, result, bundle.source)
 
 
@@ -153,7 +161,7 @@ def result(scored: list[Scored], setup: StreamSetup, mode: str) -> dict[str, Any
         by_subject.setdefault(s.replayed.recording.subject, []).append(s.score)
     recordings = []
     for s in scored:
-        rec = s.replayed.recording
+        rec, counted = s.replayed.recording, {id(g) for g in s.events}
         recordings.append({
             "recording": str(rec.path), "subject": rec.subject, "bundle": s.bundle,
             "seconds": (rec.stop_ns - rec.start_ns) / 1e9, "truth": "steps" if s.truth or s.work else "order",
@@ -161,7 +169,7 @@ def result(scored: list[Scored], setup: StreamSetup, mode: str) -> dict[str, Any
             "gestures": [{"label": g.label, "kind": g.kind, "confidence": round(g.confidence, 4),
                           "start_s": round((g.start_ns - rec.start_ns) / 1e9, 3),
                           "stop_s": round((g.stop_ns - rec.start_ns) / 1e9, 3),
-                          "detected_s": round((g.detected_ns - rec.start_ns) / 1e9, 3), "scored": g in s.events}
+                          "detected_s": round((g.detected_ns - rec.start_ns) / 1e9, 3), "scored": id(g) in counted}
                          for g in s.replayed.gestures],
         })
     config = scored[0].replayed.config if scored else setup.config
@@ -214,9 +222,7 @@ def plan(ws: Workspace, o: StreamRun) -> StreamPlan:
     setup = o.setup if o.setup.order else replace(o.setup, order=default_order(ws))
     recs = tuple(read_recording(p) for p in paths)
     for rec in recs:
-        if not setup.order and not any(a.kind in STEP_KINDS for a in rec.annotations):
-            raise UserError(f"{rec.path} has no gesture steps to score against; for recordings of gestures in a known "
-                            "order give --order, e.g. --order G1,G2,G3")
+        has_steps(rec, setup)
     bundle = None
     if o.recipe is None:
         bundle = load_bundle(o.bundle or newest(ws.artifacts / "bundles"))
