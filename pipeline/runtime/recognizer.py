@@ -229,6 +229,8 @@ class Recognizer:
             raise UserError(f"the calibration has no threshold for {', '.join(missing)}")
         self.motion = OnlineMotion(np.array([thresholds[n] for n in self.names]), w, k_s)
         self.w = w
+        early = self.config.early_end_s
+        self._early_frames = None if early is None else max(1, round(early * layout.rate_hz))  # the confirmation, frames
         capacity = int(2 * config.buffer_s * layout.rate_hz) + 1
         self._buffers = {s.name: _SiteBuffer(s.name, capacity) for s in layout.sites}
         self._features = {s.name: SiteFeatures(layout, s.name) for s in layout.sites}
@@ -303,7 +305,7 @@ class Recognizer:
             self._block = _Block(stamp, dynamic)
             return out
         if dynamic == block.dynamic:
-            if dynamic and self.config.early_end_s is not None:
+            if dynamic and self._early_frames is not None:
                 out += self._early_end(block, stamp)
             elif not dynamic and not block.checked and stamp - block.start_ns >= self.config.sg_min_s * 1e9:
                 block.checked = True
@@ -403,7 +405,7 @@ class Recognizer:
     def _early_end(self, block: _Block, stamp: int) -> list[Gesture]:
         """The motion has been still for ``early_end_s``: the DG up to where the stillness began,
         now if it is confident, else nothing (eq. 1's end decides). One classification per stillness."""
-        frames = max(1, round(self.config.early_end_s * self.layout.rate_hz))
+        frames = self._early_frames
         if block.emitted or frames >= self.w or self.motion.still_frames != frames:
             return []
         stop_ns = max(self._stamps[-frames], block.start_ns)  # the first still frame
