@@ -239,8 +239,7 @@ def soak(bundle_path: Path, duration: float, sample_s: float, warmup_s: float, w
         next_sample = sample_s
         try:
             while runtime.now < duration:
-                until += frame_ns
-                runtime.step(source.read(until))
+                until = runtime.advance(until)
                 if source.last_ns is not None:
                     lag.append((source.now_ns() - source.last_ns) / 1e6)
                 if runtime.now >= next_sample:

@@ -360,8 +360,7 @@ def test_the_screen_follows_the_prtm_in_chromium(deploy_workspace, tmp_path):
     try:
         for wanted in ("offering", "validating"):
             while runtime.prtm.state != wanted:
-                until += 40_000_000
-                runtime.step(source.read(until))
+                until = runtime.advance(until)
             seen.append(dump_dom(screen.url, str(tmp_path / "profile")))
     finally:
         runtime.close()

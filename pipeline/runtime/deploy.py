@@ -164,19 +164,30 @@ class Runtime:
             self.start()
             until = self.source.now_ns()
             while not self.finished:
-                until += int(self.config.frame_s * 1e9)
-                batch = self.source.read(until)
-                self.step(batch)
+                until = self.advance(until)
         finally:
             self.close()
         return self.stats
 
+    def advance(self, until_ns: int) -> int:
+        """One pass: read the frames up to a frame period past ``until_ns``, or, when the loop fell
+        behind the source's clock (a stall of the host), everything up to now, and step; the new
+        horizon. The pass's host time is the horizon's, taken before the read: the device clock
+        check then compares the frames' progress with the host's up to the same instant, so a
+        stall anywhere in the loop is not taken for a jump of the hub (a safe stop, and the
+        pass's frames dropped), whereas reading a stall's backlog a period at a time was."""
+        host_ns = self.source.monotonic_ns()
+        until_ns = max(until_ns + int(self.config.frame_s * 1e9), self.source.now_ns())
+        self.step(self.source.read(until_ns), host_ns)
+        return until_ns
+
     # -- one pass ---------------------------------------------------------------------------
 
-    def step(self, batch: Batch) -> None:
+    def step(self, batch: Batch, host_ns: int | None = None) -> None:
+        """Process one batch read at ``host_ns`` on the source's host clock (default: now)."""
         wall = time.perf_counter()
         self._wall_batch = wall
-        host_ns = self.source.monotonic_ns()
+        host_ns = self.source.monotonic_ns() if host_ns is None else host_ns
         self._host0_ns = host_ns if self._host0_ns is None else self._host0_ns
         self.now = (host_ns - self._host0_ns) / 1e9
         batch = self._safety(batch, host_ns)

@@ -417,8 +417,7 @@ def test_the_robot_stops_when_frames_stop_and_nothing_moves_after(bundle, realti
 
     def step() -> None:
         nonlocal until
-        until += 40_000_000
-        runtime.step(source.read(until))
+        until = runtime.advance(until)
 
     try:
         for _ in range(25):

@@ -146,8 +146,7 @@ class Live:
 
     def step(self, passes: int = 1) -> None:
         for _ in range(passes):
-            self.until += PASS_NS
-            self.runtime.step(self.source.read(self.until))
+            self.until = self.runtime.advance(self.until)
 
     def command(self, *commands: str) -> None:
         """As the gestures would give them; the next pass carries out what they ask."""
@@ -321,6 +320,59 @@ def test_validation_and_dwell_run_on_the_host_clock_whatever_pace_the_hub_keeps(
     assert within_a_pass(dry.host_s() - start, QUICK.dwell_s)
     assert within_a_pass(_validating_for(dry, "select"), QUICK.validation_s)
     assert not dry.safe_causes()
+
+
+class _StallingRobot(DryRobot):
+    """A dry robot whose update blocks once, for ``stall_s``, after ``at_s`` of host time (a
+    blocking robot call, a collection, the host descheduling the loop)."""
+
+    def __init__(self, at_s: float, stall_s: float) -> None:
+        super().__init__()
+        self.at_s, self.stall_s, self.stalled = at_s, stall_s, False
+
+    def update(self, now: float) -> None:
+        if now >= self.at_s and not self.stalled:
+            self.stalled = True
+            time.sleep(self.stall_s)
+        super().update(now)
+
+
+class _Counting:
+    """The real-time simulated hub, counting the frames it hands out."""
+
+    def __init__(self) -> None:
+        self.inner, self.emitted = SimSource("A", seed=0, realtime=True), 0
+
+    def read(self, until_ns: int) -> Batch:
+        batch = self.inner.read(until_ns)
+        self.emitted += len({int(s) for b in batch.imu for s in b.stamp_ns})
+        return batch
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+@pytest.mark.parametrize("stall_s", [0.7, 2.0])
+def test_a_stall_of_the_loop_is_not_a_jump_of_the_hub_clock_and_loses_no_frame(bundle, stall_s):
+    """The CI soak's lost frame: on main a pass that stalled over the clock tolerance had the next
+    pass read one period of the backlog, whose stamps advanced less than the host clock did: a
+    "sensor clock jumped" safe stop, and that pass's frame dropped. Now the next pass reads the
+    backlog up to the host's now, and the check compares both up to the same instant."""
+    seg = bundle.manifest["segmentation"]
+    source, robot, transcript = _Counting(), _StallingRobot(at_s=0.5, stall_s=stall_s), io.StringIO()
+    runtime = Runtime(bundle, source, robot, load_tasks(), load_mapping(), seg["thresholds"], seg["w"], seg["k_s"],
+                      transcript=transcript)
+    runtime.start()
+    try:
+        until = source.now_ns()
+        while runtime.now < 1.0 + stall_s:
+            until = runtime.advance(until)
+    finally:
+        runtime.close()
+    entries = [json.loads(line) for line in transcript.getvalue().splitlines()]
+    assert robot.stalled and not [e for e in entries if e["type"] in ("clock", "transition") and
+                                  (e["type"] == "clock" or e["target"] == "safe")], entries
+    assert runtime.stats.frames == source.emitted >= 25 * (1.0 + stall_s) - 3
 
 
 class _Hub:
