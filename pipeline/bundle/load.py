@@ -50,6 +50,11 @@ def head_sessions(model: Any, source: str, kinds: tuple[str, ...] = mf.KINDS) ->
     refuse_huge_values(model, source)
     options = ort.SessionOptions()
     options.log_severity_level = 4  # fatal only: a failure is the one line raised here, not ORT's own on stderr
+    # One vector per call, live: a thread pool (and its threads spinning between calls) costs more
+    # than it saves, and on the cell PC's shared cores it is what makes the slow frames.
+    options.intra_op_num_threads = options.inter_op_num_threads = 1
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
+    options.add_session_config_entry("session.inter_op.allow_spinning", "0")
     sessions = {}
     try:
         extractor = Extractor(model)
