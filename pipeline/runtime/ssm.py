@@ -116,19 +116,28 @@ def distance_to_arm(worker_xy: tuple[float, float] | np.ndarray, joints: tuple[f
     to the segment's shadow.
     """
     xy = np.asarray(worker_xy, dtype=float)
-    q = np.asarray(joints, dtype=float)
     if xy.shape != (2,):
         raise ValueError(f"worker position must be (x, y), got shape {xy.shape}")
-    if not (np.all(np.isfinite(xy)) and np.all(np.isfinite(q))):
-        return 0.0
+    return float(distances_to_arm(xy[None], joints, config)[0])
+
+
+def distances_to_arm(fixes: np.ndarray, joints: tuple[float, ...] | np.ndarray, config: SsmConfig) -> np.ndarray:
+    """:func:`distance_to_arm` of each fix ``(n, 2)`` at once, ``(n,)``: the arm's pose is computed
+    once for all of a pass's fixes (the monitor's per-pass cost was that pose, once per fix)."""
+    xy = np.asarray(fixes, dtype=float)
+    q = np.asarray(joints, dtype=float)
+    if xy.ndim != 2 or xy.shape[1] != 2:
+        raise ValueError(f"worker positions must be (n, 2), got shape {xy.shape}")
+    if not len(xy) or not np.all(np.isfinite(q)):
+        return np.zeros(len(xy))
     ends = kinematics.points(q)[:, :2]
     start, span = ends[:-1], np.diff(ends, axis=0)
     length2 = np.einsum("ij,ij->i", span, span)
     with np.errstate(over="ignore", invalid="ignore"):
-        along = np.einsum("ij,ij->i", xy - start, span) / np.where(length2 > 0, length2, 1.0)
-        nearest = start + np.clip(along, 0.0, 1.0)[:, None] * span
-        distance = float(np.min(np.linalg.norm(xy - nearest, axis=1))) - config.link_radius
-    return distance if math.isfinite(distance) else 0.0
+        along = np.einsum("nij,ij->ni", xy[:, None, :] - start, span) / np.where(length2 > 0, length2, 1.0)
+        nearest = start + np.clip(along, 0.0, 1.0)[..., None] * span
+        distance = np.min(np.linalg.norm(xy[:, None, :] - nearest, axis=2), axis=1) - config.link_radius
+    return np.where(np.isfinite(distance) & np.isfinite(xy).all(axis=1), distance, 0.0)
 
 
 def link_speed(joints_before: tuple[float, ...] | np.ndarray, joints_after: tuple[float, ...] | np.ndarray,
@@ -188,10 +197,9 @@ class SpeedSeparation:
         """
         cfg = self.config
         xy = np.asarray(fixes, dtype=float).reshape(-1, 2)
-        distances = [distance_to_arm(p, joints, cfg) for p in xy]
         broken = not np.isfinite(xy).all()
-        fault = "a fix not finite" if broken else "" if distances else "no fix"
-        distance = 0.0 if fault else min(distances)
+        fault = "a fix not finite" if broken else "" if len(xy) else "no fix"
+        distance = 0.0 if fault else float(distances_to_arm(xy, joints, cfg).min())
         protective = protective_distance(robot_speed, cfg)
         moving = not robot_speed <= 0  # a NaN speed counts as moving
         change = None
