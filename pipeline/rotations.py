@@ -84,13 +84,16 @@ def to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
 
 
 def mean_quat(quat_wxyz: np.ndarray) -> np.ndarray:
-    """The mean rotation (w, x, y, z), w >= 0, of unit quaternions ``(n, 4)`` spread over less than 180°.
+    """The mean rotation (w, x, y, z), w >= 0, of unit quaternions ``(n, 4)`` spread over less than 180°;
+    of each set at once for ``(s, n, 4)``, giving ``(s, 4)``.
 
     Each quaternion is first given the sign that puts it on the first one's side
     (q and -q are one rotation), then the normalised arithmetic mean is taken: for
     rotations about one axis spread symmetrically it is exactly the middle rotation.
     """
     quat_wxyz = np.atleast_2d(np.asarray(quat_wxyz, dtype=float))
-    aligned = quat_wxyz * np.where(quat_wxyz @ quat_wxyz[0] < 0, -1.0, 1.0)[:, None]
-    mean = aligned.mean(axis=0)
-    return _canonical((mean / np.linalg.norm(mean))[None])[0]
+    sets = quat_wxyz if quat_wxyz.ndim == 3 else quat_wxyz[None]
+    side = np.einsum("snj,sj->sn", sets, sets[:, 0])
+    mean = (sets * np.where(side < 0, -1.0, 1.0)[..., None]).mean(axis=1)
+    out = _canonical(mean / np.linalg.norm(mean, axis=1, keepdims=True))
+    return out if quat_wxyz.ndim == 3 else out[0]

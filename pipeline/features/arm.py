@@ -65,7 +65,7 @@ def arm_vectors(rec: Recording, start_ns: int, stop_ns: int, spec: FeatureSpec) 
         index = _complete(block_frames(rec, sites, start_ns, stop_ns))
         quat = np.stack([site_data(rec, s, "quat")[i] for s, i in zip(sites, index)])  # (5, n, 4)
         r = to_matrix(quat[:, np.isfinite(quat).all(axis=(0, 2))])
-        x = np.einsum("nji,snjk,k->nsi", r[0], r[1:], ARM_AXIS).reshape(-1, len(names))
+        x = np.einsum("nji,snj->nsi", r[0], r[1:] @ ARM_AXIS).reshape(-1, len(names))  # R_torso^T R_segment v
     x = x[np.isfinite(x).all(axis=1)]
     if not len(x):
         raise UserError(f"{rec.path}: no frame in [{start_ns}, {stop_ns}) ns has all of {', '.join(sites)}")

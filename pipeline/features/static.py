@@ -25,11 +25,6 @@ from pipeline.recording.reader import Recording
 from pipeline.rotations import mean_quat, quat_to_euler
 
 
-def _orientation(quat: np.ndarray, quantity: str) -> np.ndarray:
-    mean = mean_quat(quat)
-    return mean if quantity == "quat" else quat_to_euler(mean)[0]
-
-
 def sg_vector(rec: Recording, start_ns: int, stop_ns: int, spec: FeatureSpec) -> np.ndarray:
     """The static feature vector ``(d,)`` of the block ``[start_ns, stop_ns)``, in ``spec.sg_names`` order (eq. 11)."""
     groups = spec.sg_groups(rec.layout)
@@ -39,7 +34,7 @@ def sg_vector(rec: Recording, start_ns: int, stop_ns: int, spec: FeatureSpec) ->
         raise UserError(f"{rec.path}: the static block [{start_ns}, {stop_ns}) ns has no frames")
     cut = index.shape[1] // 10
     index = index[:, cut:index.shape[1] - cut]
-    out = []
+    parts: dict[str, list[np.ndarray]] = {}  # each quantity's values, site by site
     for site, quantity, axes in groups:
         rows = index[sites.index(site)]
         source = "quat" if quantity in ORIENTATION else quantity
@@ -49,5 +44,18 @@ def sg_vector(rec: Recording, start_ns: int, stop_ns: int, spec: FeatureSpec) ->
         values = values[np.isfinite(values).all(axis=1)]
         if not len(values):
             raise UserError(f"{rec.path}: site {site!r} has no {quantity} frames in the static block [{start_ns}, {stop_ns}) ns")
-        out.append(_orientation(values, quantity) if source == "quat" else np.median(values, axis=0))
-    return np.concatenate(out)
+        parts.setdefault(quantity, []).append(values)
+    return np.concatenate([v for quantity, values in parts.items() for v in _summaries(values, quantity)])
+
+
+def _summaries(values: list[np.ndarray], quantity: str) -> list[np.ndarray]:
+    """Each site's frames of ``quantity`` as one vector: the median, or the mean
+    orientation (as Euler angles for ``euler``). Sites with the same frames (the usual block:
+    no packet lost) are summarised in one call, as a few numpy calls per site were the cost."""
+    if len({v.shape for v in values}) > 1:
+        return [s for v in values for s in _summaries([v], quantity)]
+    stacked = np.stack(values)
+    if quantity not in ORIENTATION:
+        return list(np.median(stacked, axis=1))
+    mean = mean_quat(stacked)
+    return list(mean if quantity == "quat" else quat_to_euler(mean))
