@@ -66,7 +66,7 @@ from pipeline.frames import Batch, ImuBatch, UwbBatch
 from pipeline.layout import Layout
 from pipeline.recording.reader import Recording
 from pipeline.runtime.tasks import Mapping
-from pipeline.segmentation.features import SiteFeatures, feature_names
+from pipeline.segmentation.features import LayoutFeatures, feature_names
 from pipeline.segmentation.motion import OnlineMotion
 
 #: A site whose readings repeat exactly this many frames in a row (200 ms at 25 Hz) is stuck.
@@ -233,7 +233,7 @@ class Recognizer:
         self._early_frames = None if early is None else max(1, round(early * layout.rate_hz))  # the confirmation, frames
         capacity = int(2 * config.buffer_s * layout.rate_hz) + 1
         self._buffers = {s.name: _SiteBuffer(s.name, capacity) for s in layout.sites}
-        self._features = {s.name: SiteFeatures(layout, s.name) for s in layout.sites}
+        self._features = LayoutFeatures(layout)
         self._stamps: deque[int] = deque(maxlen=w)
         self._block: _Block | None = None
         self._composed: _Composed | None = None
@@ -261,10 +261,11 @@ class Recognizer:
             self._buffers[b.site].append(b)
         stamps = np.unique(np.concatenate([b.stamp_ns for b in imu.values()]))
         values = np.full((len(stamps), len(self.names)), np.nan)
+        features = self._features(imu)
         for site, b in imu.items():
             rows = np.searchsorted(stamps, b.stamp_ns)
             frozen = self._frozen(b)
-            for name, column in self._features[site](b).items():
+            for name, column in features[site].items():
                 values[rows, self.names.index(name)] = np.where(frozen, np.nan, column)
         out: list[Gesture] = []
         for stamp, frame in zip(stamps.tolist(), values):

@@ -38,9 +38,13 @@ class FeatureTable:
 
 
 def _gravity_in_sensor(quat_wxyz: np.ndarray) -> np.ndarray:
-    """R^T (0, 0, g) for unit quaternions (w, x, y, z): the third row of R, times g."""
-    w, x, y, z = quat_wxyz.T
-    return G * np.column_stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)])
+    """R^T (0, 0, g) for unit quaternions (w, x, y, z) ``(..., 4)``: the third row of R, times g."""
+    w, x, y, z = np.moveaxis(quat_wxyz, -1, 0)
+    return G * np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+
+
+def _norm(x: np.ndarray) -> np.ndarray:
+    return np.sqrt((x ** 2).sum(axis=-1))
 
 
 class _LowPass:
@@ -91,20 +95,63 @@ class SiteFeatures:
         self.site = layout.site(site)
         self._gyr = [c.index for c in self.site.channels if c.quantity == "gyr"]
         self._acc = [c.index for c in self.site.channels if c.quantity == "acc"]
+        self.names = tuple(f"{self.site.name}.{q}" for q, axes in (("gyr", self._gyr), ("acc", self._acc)) if axes)
         self._gravity = _LowPass(layout.rate_hz, gravity_tau_s)
         self._bias = _LowPass(layout.rate_hz, gyro_bias_tau_s)
 
+    @property
+    def channels(self) -> tuple[tuple[int, ...], tuple[int, ...]]:
+        """The gyr and acc axes the features take."""
+        return tuple(self._gyr), tuple(self._acc)
+
+    def exact(self, b: ImuBatch) -> bool:
+        """Features of ``b`` need no filter: its orientation gives gravity, its gyro is compensated."""
+        return b.quat is not None and len(self._acc) in (0, 3)
+
+    def exact_columns(self, quat: np.ndarray, gyr: np.ndarray | None, acc: np.ndarray | None) -> list[np.ndarray]:
+        """The features (``names`` order) of frames that are :meth:`exact`, arrays ``(..., n, axes)``:
+        a stateless function, so the frames of several such sites are computed as one array."""
+        out = [_norm(gyr[..., self._gyr])] if self._gyr else []
+        return out + ([_norm(acc[..., self._acc] - _gravity_in_sensor(quat))] if self._acc else [])
+
     def __call__(self, b: ImuBatch) -> dict[str, np.ndarray]:
+        if self.exact(b):
+            return dict(zip(self.names, self.exact_columns(b.quat, b.gyr, b.acc)))
         out: dict[str, np.ndarray] = {}
         if self._gyr:
             gyr = b.gyr[:, self._gyr]
             if b.quat is None:
                 gyr = gyr - self._bias(gyr)
-            out[f"{self.site.name}.gyr"] = np.sqrt((gyr ** 2).sum(axis=1))
+            out[f"{self.site.name}.gyr"] = _norm(gyr)
         if self._acc:
             acc = b.acc[:, self._acc]
-            gravity = _gravity_in_sensor(b.quat) if b.quat is not None and len(self._acc) == 3 else self._gravity(acc)
-            out[f"{self.site.name}.acc"] = np.sqrt(((acc - gravity) ** 2).sum(axis=1))
+            out[f"{self.site.name}.acc"] = _norm(acc - self._gravity(acc))
+        return out
+
+
+class LayoutFeatures:
+    """The motion features of every site's frames of a live pass, by site, then by feature name:
+    what each site's :class:`SiteFeatures` gives. Sites whose frames are :meth:`~SiteFeatures.exact`
+    and share their stamps and axes (the hub sends all sites in one packet) are computed as one
+    array: a pass holds a frame or two, so numpy's per-call cost, five sites over, was the cost."""
+
+    def __init__(self, layout: Layout):
+        self.sites = {s.name: SiteFeatures(layout, s.name) for s in layout.sites}
+
+    def __call__(self, imu: dict[str, ImuBatch]) -> dict[str, dict[str, np.ndarray]]:
+        groups: dict[tuple[object, ...], list[str]] = {}
+        for site, b in imu.items():
+            f = self.sites[site]
+            groups.setdefault((f.channels, b.stamp_ns.tobytes()) if f.exact(b) else (site,), []).append(site)
+        out: dict[str, dict[str, np.ndarray]] = {}
+        for key, sites in groups.items():
+            if len(key) == 1:
+                out[sites[0]] = self.sites[sites[0]](imu[sites[0]])
+                continue
+            stack = lambda q: None if getattr(imu[sites[0]], q) is None else np.stack([getattr(imu[s], q) for s in sites])  # noqa: E731
+            columns = self.sites[sites[0]].exact_columns(stack("quat"), stack("gyr"), stack("acc"))
+            for i, site in enumerate(sites):
+                out[site] = {name: c[i] for name, c in zip(self.sites[site].names, columns)}
         return out
 
 
