@@ -39,7 +39,7 @@ class FeatureTable:
 
 def _gravity_in_sensor(quat_wxyz: np.ndarray) -> np.ndarray:
     """R^T (0, 0, g) for unit quaternions (w, x, y, z) ``(..., 4)``: the third row of R, times g."""
-    w, x, y, z = np.moveaxis(quat_wxyz, -1, 0)
+    w, x, y, z = (quat_wxyz[..., i] for i in range(4))
     return G * np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1)
 
 
