@@ -23,7 +23,8 @@ from pipeline.runtime.tasks import Mapping
 from pipeline.segmentation.features import feature_names
 
 CONFIRM = 5  # frames: 0.2 s at 25 Hz
-EARLY = RecognizerConfig(early_end_s=CONFIRM / LAYOUT.rate_hz, early_confidence=0.9)
+# the needed confidence held at early_confidence (the falling one: test_eaaiexact)
+EARLY = RecognizerConfig(early_end_s=CONFIRM / LAYOUT.rate_hz, early_confidence=0.9, early_floor_s=None)
 EQ1 = RecognizerConfig(early_end_s=None)  # the paper's: a DG is known at eq. 1's end only
 LEAD = 5  # still frames before the first motion (a pose too short for an SG)
 

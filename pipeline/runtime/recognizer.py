@@ -13,12 +13,22 @@ block w - 1 frames after the motion did (eq. 1; the block is dated back by that 
   when it ends; shorter ones are transitions and IGTs, longer ones walking. A start pose held
   for less than the window (w frames) joins the transition before it to the DG's block, as in
   the motion-segmented training data.
+- **Merge** (``merge_s``, 1.5 s by default; None: off): a dynamic block shorter than ``dg_min_s``
+  is kept as a fragment; the next dynamic block, when the pause between them lasts at most
+  ``merge_s`` and gave no gesture, is classified both alone and from the fragment's start
+  (each within the DG gates), and the more confident reading counts (the block alone on a tie).
+  A gesture with an inner pause of w frames or more (EAAI's G7) is cut in two by eq. 1, and
+  its parts are too short to be DGs on their own.
 - **Early end** (``early_end_s``, 0.25 s by default; None: eq. 1 only): a dynamic block still for ``early_end_s``
   (far less than the window) is classified once, up to where the stillness began, and its DG
   is emitted at once if it lies within the DG gates and is at least ``early_confidence``
-  sure; otherwise eq. 1's end decides as above. A block is decided once: motion resuming
-  within w keeps it one block, and eq. 1's end emits nothing for it again. A confirmation of
-  w frames or more is eq. 1 itself.
+  sure. Each further still frame lowers the confidence needed, linearly to ``min_confidence``
+  at ``early_floor_s`` of stillness (None: ``early_confidence`` until eq. 1's end), and the DG
+  is emitted on the first frame its confidence meets it: the longer the arm stays still, the
+  surer it is that the motion is over. The block up to where the stillness began is the same
+  on every frame of it, so it is classified once per stillness. Never met, eq. 1's end decides
+  as above. A block is decided once: motion resuming within w keeps it one block, and eq. 1's
+  end emits nothing for it again. A confirmation of w frames or more is eq. 1 itself.
 - A **composed** gesture (Fig. 9: B-DG, DG, E-DG, IGT, SG) is a DG, its E-DG, and then the SG
   of the next static block, within ``composed_s``; it is emitted as ``DGn+SGm`` instead of the SG
   when it is one of ``composed`` (live: the mapping's), else the SG is an SG of its own.
@@ -91,6 +101,8 @@ class RecognizerConfig:
     composed: tuple[str, ...] | None = None  # the composed gestures to recognise (None: any DG+SG)
     early_end_s: float | None = 0.25  # None: a DG is known at eq. 1's end only
     early_confidence: float = 0.95
+    early_floor_s: float | None = 0.4  # stillness at which an early end needs only min_confidence
+    merge_s: float | None = 1.5  # a fragment and the block after a pause this long may be one DG (None: never)
 
     def for_bundle(self, bundle: Bundle) -> RecognizerConfig:
         """The length gates left None filled from the bundle's manifest ``gates`` (fitted to its
@@ -194,6 +206,7 @@ class _Block:
     dynamic: bool
     emitted: bool = False
     checked: bool = False
+    early: Gesture | None = None  # the DG of the current stillness (early end), not yet sure enough
 
 
 @dataclass
@@ -231,12 +244,15 @@ class Recognizer:
         self.w = w
         early = self.config.early_end_s
         self._early_frames = None if early is None else max(1, round(early * layout.rate_hz))  # the confirmation, frames
+        floor = self.config.early_floor_s
+        self._floor_frames = None if floor is None or early is None else max(self._early_frames + 1, round(floor * layout.rate_hz))
         capacity = int(2 * config.buffer_s * layout.rate_hz) + 1
         self._buffers = {s.name: _SiteBuffer(s.name, capacity) for s in layout.sites}
         self._features = {s.name: SiteFeatures(layout, s.name) for s in layout.sites}
         self._stamps: deque[int] = deque(maxlen=w)
         self._block: _Block | None = None
         self._composed: _Composed | None = None
+        self._fragment: tuple[int, int] | None = None  # the last dynamic block shorter than dg_min_s
         self.zone_since_ns: int | None = None  # the tag has been in the zone since then
         self.counters = Counters()
         self._last_row: dict[str, bytes] = {}  # each site's last reading, as bytes
@@ -393,29 +409,67 @@ class Recognizer:
         return "dg" in self.bundle.kinds and self.config.dg_min_s <= (stop_ns - start_ns) / 1e9 <= self.config.dg_max_s
 
     def _dynamic_end(self, block: _Block, stop_ns: int, now_ns: int) -> list[Gesture]:
-        if not self._dg_span(block.start_ns, stop_ns):
-            if (stop_ns - block.start_ns) / 1e9 > self.config.dg_max_s:
+        starts = self._dg_starts(block.start_ns, stop_ns)
+        if not starts:
+            too_long = (stop_ns - block.start_ns) / 1e9 > self.config.dg_max_s
+            if too_long:
                 self._composed = None
+            self._fragment = None if too_long else (block.start_ns, stop_ns)
             return []
+        self._fragment = None
         if block.emitted:  # decided at its early end
             return []
-        g = self._classify_dynamic(block.start_ns, stop_ns, now_ns)
+        g = self._classify_best(starts, stop_ns, now_ns)
         return [] if g is None else self._dg_found(g)
 
+    def _dg_starts(self, start_ns: int, stop_ns: int) -> list[int]:
+        """Where the DG of a dynamic block ending at ``stop_ns`` may begin, each within the DG gates:
+        the block's own start, and that of the fragment (a block shorter than ``dg_min_s``) that
+        ended at most ``merge_s`` before it, as a gesture the segmentation split at an inner pause."""
+        starts = [start_ns]
+        fragment, merge = self._fragment, self.config.merge_s
+        if fragment is not None and merge is not None and 0 <= start_ns - fragment[1] <= merge * 1e9:
+            starts.append(fragment[0])
+        return [s for s in starts if self._dg_span(s, stop_ns)]
+
+    def _classify_best(self, starts: list[int], stop_ns: int, now_ns: int) -> Gesture | None:
+        """The most confident DG among the spans from ``starts`` to ``stop_ns`` (the first of equals)."""
+        found = [g for start in starts if (g := self._classify_dynamic(start, stop_ns, now_ns)) is not None]
+        return max(found, key=lambda g: g.confidence, default=None)
+
     def _early_end(self, block: _Block, stamp: int) -> list[Gesture]:
-        """The motion has been still for ``early_end_s``: the DG up to where the stillness began,
-        now if it is confident, else nothing (eq. 1's end decides). One classification per stillness."""
-        frames = self._early_frames
-        if block.emitted or frames >= self.w or self.motion.still_frames != frames:
+        """The motion has been still for ``early_end_s`` or more: the DG up to where the stillness
+        began, now if it meets the confidence this much stillness needs (:meth:`_early_needed`),
+        else nothing (a later still frame, or eq. 1's end, decides). One classification per stillness."""
+        frames, still = self._early_frames, self.motion.still_frames
+        if block.emitted or frames >= self.w or still < frames:
             return []
-        stop_ns = max(self._stamps[-frames], block.start_ns)  # the first still frame
-        if not self._dg_span(block.start_ns, stop_ns):
+        if still == frames:
+            block.early = None
+            stop_ns = max(self._stamps[-frames], block.start_ns)  # the first still frame
+            starts = self._dg_starts(block.start_ns, stop_ns)
+            if not starts:
+                return []
+            g = self._classify_best(starts, stop_ns, stamp)
+            if g is None:  # a site missing for the whole block: decided, no gesture
+                block.emitted = True
+                return []
+            if g.label == NONE:
+                return []  # no gesture yet (the move into a DG's start pose): the block goes on
+            block.early = g
+        g = block.early
+        if g is None or g.confidence < self._early_needed(still):
             return []
-        g = self._classify_dynamic(block.start_ns, stop_ns, stamp)
-        if g is not None and (g.confidence < self.config.early_confidence or g.label == NONE):
-            return []  # not sure, or no gesture yet (the move into a DG's start pose): the block goes on
-        block.emitted = True
-        return [] if g is None else self._dg_found(g)
+        block.emitted, block.early = True, None
+        return self._dg_found(replace(g, detected_ns=stamp))
+
+    def _early_needed(self, still: int) -> float:
+        """The confidence an early end needs after ``still`` still frames: ``early_confidence`` at
+        the confirmation, falling linearly to ``min_confidence`` at ``early_floor_s``."""
+        high, low, frames, floor = self.config.early_confidence, self.config.min_confidence, self._early_frames, self._floor_frames
+        if floor is None:
+            return high
+        return low if still >= floor else high - (high - low) * (still - frames) / (floor - frames)
 
     def _classify_dynamic(self, start_ns: int, stop_ns: int, now_ns: int) -> Gesture | None:
         """The DG of ``[start_ns, stop_ns)``; None (counted) if a site was missing for all of it."""
@@ -446,4 +500,5 @@ class Recognizer:
             self.counters.outside_zone += 1
             return []
         self.counters.recognised += 1
+        self._fragment = None  # a gesture between a fragment and the next block: they are not one
         return [g]
