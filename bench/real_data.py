@@ -146,22 +146,22 @@ def eaai(shared: Path, ws: Path, seeds: list[int]) -> dict:
 STREAM_FIGURES = {"f1": "event F1", "precision": "precision", "recall": "recall", "exact": "recordings exactly G1..G9"}
 
 
-#: The live recognizer's DG end, as ``hri eval stream --early-end`` takes it: the paper's eq. 1, and hri's default.
-STREAM_VARIANTS = {"eq. 1 (paper)": "0", "early end 0.25 s (hri)": "0.25"}
+#: The live recognizer's DG end, as ``hri eval stream`` takes it: the paper's (eq. 1, no merge of fragments), and hri's default.
+STREAM_VARIANTS = {"eq. 1 (paper)": ("--early-end", "0", "--merge", "0"), "hri (default)": ()}
 
 
 def stream_loso(ws: Path, seeds: list[int]) -> dict:
     """End to end, every recording counted: ``hri eval stream --leave-subject-out`` on the
     development subjects 6-10 and the test subjects 11-20, each replayed through the live
     recognizer on a bundle (CNN) made without that subject, once per seed of its training and
-    per variant of the DG end (the paper's eq. 1 and the early end, in the same run)."""
+    per variant of the DG end (the paper's eq. 1 and hri's default, in the same run)."""
     recordings = [p for s in DEVELOPMENT[5:] + TEST for p in sorted((ws / "recordings" / s).glob("*.mcap"))]
     out: dict = {"recordings": len(recordings), "seeds": seeds, "variants": {}}
-    for variant, early_end in STREAM_VARIANTS.items():
+    for variant, options in STREAM_VARIANTS.items():
         runs = []
         for seed in seeds:
             hri(ws, "eval", "stream", "--leave-subject-out", "--model", "cnn", "--seed", str(seed), "--gestures", "eaai",
-                "--early-end", early_end, "--no-timelines", *recordings)
+                *options, "--no-timelines", *recordings)
             runs.append(json.loads((ws / "artifacts" / "reports" / "stream-loso.json").read_text()))
         groups = {}
         for group, members in (("development", DEVELOPMENT[5:]), ("test", TEST)):
@@ -173,7 +173,7 @@ def stream_loso(ws: Path, seeds: list[int]) -> dict:
 
 def stream_markdown(stream: dict) -> list[str]:
     """The stream figures per variant: development and test subjects, mean ± sd over the seeds."""
-    lines = [("`hri eval stream --leave-subject-out --model cnn --gestures eaai --early-end E`: every recording of "
+    lines = [("`hri eval stream --leave-subject-out --model cnn --gestures eaai [--early-end 0 --merge 0]`: every recording of "
               "subjects 6–20 replayed through the live recognizer (deploy's 40 ms batches) on a calibration and CNN "
               "bundle made without its subject; the emitted labels aligned with G1..G9 by edit distance; none dropped "
               f"for being cut wrong. Mean ± sd over training seeds {stream['seeds']}; latency from the end of the "

@@ -77,6 +77,8 @@ def deploy_cmd(
     zone: float = typer.Option(1.0, "--zone", help="Interaction zone radius around the robot base, m (inf: no gate)."),
     early_end: float | None = typer.Option(None, "--early-end", min=0.0, help="Seconds of stillness after which a DG the classifier "
                                            "is sure of is emitted (default 0.25; 0: at eq. 1's end only, the paper's delay)."),
+    merge: float | None = typer.Option(None, "--merge", min=0.0, help="Longest pause, s, across which a motion too short for a DG "
+                                       "is read with the next as one (default 1.5; 0: never, as the paper)."),
     seed: int = typer.Option(0, "--seed", help="Seed of the simulated worker."),
     trust: list[Path] = typer.Option([], "--trust", help="A trusted public key (PEM; repeatable), besides the workspace's trust/*.pub."),
     allow_unsigned: bool = typer.Option(False, "--allow-unsigned", help="Let a real robot run a bundle that is unsigned or signed by an untrusted key."),
@@ -96,7 +98,7 @@ def deploy_cmd(
 
     options = DeployOptions(bundle, source, driver, uwb, subject, robot, tasks, gestures, calibration, script, sequence, speech,
                             screen, screen_port, record, log, snapshot, realtime, duration, zone, seed, tuple(trust), allow_unsigned,
-                            early_end)
+                            early_end, merge)
     result = deploy(workspace(), options, on_log=_show, on_ready=_ready, on_warning=_warn)
     if result.interrupted:
         console.print("interrupted: robot stopped")

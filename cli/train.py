@@ -135,6 +135,8 @@ def eval_stream(
     zone: float = typer.Option(1.0, "--zone", help="Interaction zone radius, m, as hri deploy (inf: no gate; no gate either for recordings without UWB)."),
     early_end: float | None = typer.Option(None, "--early-end", min=0.0, help="Seconds of stillness after which a DG the classifier "
                                            "is sure of is emitted, as hri deploy (0: at eq. 1's end only, the paper's delay)."),
+    merge: float | None = typer.Option(None, "--merge", min=0.0, help="Longest pause, s, across which a motion too short for a DG "
+                                       "is read with the next as one (default 1.5; 0: never, as the paper)."),
     tolerance: float = typer.Option(0.5, "--tolerance", min=0.0, help="A hit's block may lie this many seconds outside the truth block."),
     timelines: bool = typer.Option(True, "--timelines/--no-timelines", help="A PNG per recording: truth against emitted gestures."),
 ) -> None:
@@ -158,7 +160,7 @@ def eval_stream(
     from pipeline.runtime.tasks import load_mapping
 
     p = params()
-    setup = StreamSetup(load_mapping(gestures), RecognizerConfig.from_options(zone, early_end), tuple(x for x in (order or "").split(",") if x),
+    setup = StreamSetup(load_mapping(gestures), RecognizerConfig.from_options(zone, early_end, merge), tuple(x for x in (order or "").split(",") if x),
                         tolerance, calibration)
     from pipeline.training import STORABLE
 

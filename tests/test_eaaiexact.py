@@ -115,3 +115,10 @@ def test_a_block_after_a_fragment_is_read_alone_and_with_it_and_the_surer_readin
     moving = [False] * LEAD + [True] * 30 + [False] * (W + 3) + [True] * 60 + [False] * (W + 5)
     [g] = run(moving, RecognizerConfig(early_end_s=None, merge_s=1.5), ByCall(answers))
     assert (g.label, g.start_ns, g.stop_ns) == (want[0], at(want[1]), at(LEAD + 30 + W + 3 + 60))
+
+
+@pytest.mark.parametrize("early_end, merge, want", [(None, None, (0.25, 1.5)), (0, None, (None, 1.5)), (None, 0, (0.25, None)),
+                                                    (0, 0, (None, None)), (0.3, 1.0, (0.3, 1.0))])
+def test_the_command_line_options_keep_the_default_or_switch_it_off_at_0(early_end, merge, want):
+    config = RecognizerConfig.from_options(1.0, early_end, merge)
+    assert (config.early_end_s, config.merge_s) == want and config.zone_m == 1.0

@@ -54,6 +54,7 @@ class DeployOptions:
     trust: tuple[Path, ...] = ()
     allow_unsigned: bool = False
     early_end: float | None = None
+    merge: float | None = None
 
 
 @dataclass(frozen=True)
@@ -154,7 +155,7 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
     made = [d for d in (*log_path.parents, folder, *folder.parents) if not d.exists()]  # deepest first
     log_path.parent.mkdir(parents=True, exist_ok=True)
     target, writer = _recording(ws, o, who, b, src, live) if o.record else (None, None)
-    config = DeployConfig(RecognizerConfig.from_options(o.zone, o.early_end), max_s=o.duration)
+    config = DeployConfig(RecognizerConfig.from_options(o.zone, o.early_end, o.merge), max_s=o.duration)
     interrupted = False
     try:
         transcript = open(log_path, "x")  # exclusive: a file that appeared since the check stays as it is

@@ -112,11 +112,12 @@ class RecognizerConfig:
         return replace(self, **{k: shipped.get(k, default) for k, default in DEFAULT_GATES.items() if getattr(self, k) is None})
 
     @classmethod
-    def from_options(cls, zone_m: float, early_end_s: float | None) -> RecognizerConfig:
-        """The config of ``hri deploy``'s and ``hri eval stream``'s options: ``early_end_s`` None
-        keeps the default, 0 switches the early end off (a DG is known at eq. 1's end only)."""
+    def from_options(cls, zone_m: float, early_end_s: float | None, merge_s: float | None = None) -> RecognizerConfig:
+        """The config of ``hri deploy``'s and ``hri eval stream``'s options: ``early_end_s`` and
+        ``merge_s`` None keep the default, 0 switches it off (a DG known at eq. 1's end only; no merge)."""
         config = cls(zone_m=zone_m)
-        return config if early_end_s is None else replace(config, early_end_s=early_end_s or None)
+        given = {k: v or None for k, v in (("early_end_s", early_end_s), ("merge_s", merge_s)) if v is not None}
+        return replace(config, **given)
 
 
 def live_config(config: RecognizerConfig, mapping: Mapping, has_uwb: bool, bundle: Bundle) -> RecognizerConfig:
