@@ -14,10 +14,10 @@ gesture session (bench/stream-gestures.yaml, seed 1: event P/R/F1, latency). Eve
 replayed once through the live recognizer (:func:`pipeline.runtime.replay.replay_runs`, deploy's
 40 ms batches), with one recognizer per row fed the same batches:
 
-1. paper: the bundle without ``none``, the paper's gates (SG 0.6 s, DG 2-6 s), eq. 1's end;
-2. + bundle gates: the same bundle, its fitted gates, eq. 1's end;
-3. + none: the bundle with ``none``, its gates, eq. 1's end;
-4. hri (default): the bundle with ``none``, ``RecognizerConfig()`` (gates and early end).
+1. paper: the bundle without ``none``, the paper's gates (SG 0.6 s, DG 2-6 s), eq. 1's end, no merge;
+2. + bundle gates: the same bundle, its fitted gates, eq. 1's end, no merge;
+3. + none: the bundle with ``none``, its gates, eq. 1's end, no merge;
+4. hri (default): the bundle with ``none``, ``RecognizerConfig()`` (gates, early end, merge).
 
 Scored by ``hri eval stream``'s scorer (:mod:`pipeline.evaluation.stream`, the events of
 :func:`pipeline.evaluation.streamrun.events`); DG latency is the scorer's latencies of hits on DG
@@ -35,7 +35,7 @@ import sys
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache
 from pathlib import Path
 
@@ -57,11 +57,12 @@ from pipeline.runtime.tasks import load_mapping  # noqa: E402
 SUBJECTS = "ABCDEFG"
 GROUPS = {"C, D (development)": "CD", "E-G (held out)": "EFG", "A-G (A, B trained on)": SUBJECTS}
 GESTURES = ROOT / "bench" / "stream-gestures.yaml"
-PAPER_GATES = RecognizerConfig(sg_min_s=0.6, dg_min_s=2.0, dg_max_s=6.0, early_end_s=None)
+EQ1 = RecognizerConfig(early_end_s=None, merge_s=None)  # the paper's DG end: eq. 1, no fragments merged
+PAPER_GATES = replace(EQ1, sg_min_s=0.6, dg_min_s=2.0, dg_max_s=6.0)
 # name, bundle variant (dataset build flag), recognizer config
 ROWS = (("paper", "no-none", PAPER_GATES),
-        ("+ bundle gates", "no-none", RecognizerConfig(early_end_s=None)),
-        ("+ none", "none", RecognizerConfig(early_end_s=None)),
+        ("+ bundle gates", "no-none", EQ1),
+        ("+ none", "none", EQ1),
         ("hri (default)", "none", RecognizerConfig()))
 
 
