@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from functools import lru_cache
 
 import numpy as np
 from scipy.interpolate import make_interp_spline
@@ -23,8 +24,21 @@ def resample(x: np.ndarray, eta_out: int) -> np.ndarray:
         raise UserError(f"cannot resample a dynamic gesture of {x.shape[0] if x.ndim else 0} frames")
     if isinstance(eta_out, bool) or not isinstance(eta_out, (int, np.integer)) or eta_out < 1:
         raise UserError(f"cannot resample to {eta_out!r} frames (a whole number >= 1)")
-    spline = make_interp_spline(np.linspace(0.0, 1.0, len(x)), x, k=min(3, len(x) - 1), axis=0)
-    return spline(np.linspace(0.0, 1.0, eta_out))
+    return resample_matrix(len(x), int(eta_out)) @ x
+
+
+@lru_cache(maxsize=512)
+def resample_matrix(n: int, eta_out: int) -> np.ndarray:
+    """``resample``'s map of ``n`` frames onto ``eta_out`` as a fixed ``(eta_out, n)`` matrix (read-only).
+
+    Spline interpolation is linear in the values, so the spline of each unit frame, sampled,
+    is one column; a block is then one product instead of a spline fit (equal to it to
+    rounding, ~1e-16 relative). Cached per (n, eta_out): live blocks come in few lengths.
+    """
+    basis = make_interp_spline(np.linspace(0.0, 1.0, n), np.eye(n), k=min(3, n - 1), axis=0)
+    matrix = basis(np.linspace(0.0, 1.0, eta_out))
+    matrix.flags.writeable = False
+    return matrix
 
 
 def flatten(z: np.ndarray) -> np.ndarray:
