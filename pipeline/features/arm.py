@@ -22,7 +22,7 @@ from pipeline.errors import UserError
 from pipeline.features.resample import flatten, resample
 from pipeline.features.spec import SEGMENTS, FeatureSpec, dg_channels
 from pipeline.recording.reader import Recording
-from pipeline.rotations import to_matrix
+from pipeline.rotations import rotate
 
 #: Direction of an arm segment, proximal to distal joint, in its sensor's frame.
 ARM_AXIS = np.array([0.0, 0.0, -1.0])
@@ -31,6 +31,9 @@ ARM_AXIS = np.array([0.0, 0.0, -1.0])
 def block_frames(rec: Recording, sites: tuple[str, ...], start_ns: int, stop_ns: int) -> np.ndarray:
     """Frame indices ``(len(sites), n)`` into each site's batch on the union of their stamps in the block; -1 where missing."""
     inside = [rec.imu[s].frames_between(start_ns, stop_ns) for s in sites]
+    first = rec.imu[sites[0]].stamp_ns[inside[0]]
+    if (first[1:] > first[:-1]).all() and all(np.array_equal(rec.imu[s].stamp_ns[i], first) for s, i in zip(sites[1:], inside[1:])):
+        return np.stack(inside)  # the usual block: every site on the same frames, nothing to merge
     stamps = np.unique(np.concatenate([rec.imu[s].stamp_ns[i] for s, i in zip(sites, inside)]))
     index = np.full((len(sites), len(stamps)), -1, dtype=np.int64)
     for row, s, i in zip(index, sites, inside):
@@ -64,8 +67,9 @@ def arm_vectors(rec: Recording, start_ns: int, stop_ns: int, spec: FeatureSpec) 
         sites = (spec.arms.torso,) + tuple(getattr(spec.arms, seg) for seg in SEGMENTS)
         index = _complete(block_frames(rec, sites, start_ns, stop_ns))
         quat = np.stack([site_data(rec, s, "quat")[i] for s, i in zip(sites, index)])  # (5, n, 4)
-        r = to_matrix(quat[:, np.isfinite(quat).all(axis=(0, 2))])
-        x = np.einsum("nji,snj->nsi", r[0], r[1:] @ ARM_AXIS).reshape(-1, len(names))  # R_torso^T R_segment v
+        quat = quat[:, np.isfinite(quat).all(axis=(0, 2))]
+        x = rotate(quat[0], rotate(quat[1:], ARM_AXIS), inverse=True)  # R_torso^T R_segment v, (4, n, 3)
+        x = x.transpose(1, 0, 2).reshape(-1, len(names))
     x = x[np.isfinite(x).all(axis=1)]
     if not len(x):
         raise UserError(f"{rec.path}: no frame in [{start_ns}, {stop_ns}) ns has all of {', '.join(sites)}")
