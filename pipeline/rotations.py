@@ -83,20 +83,6 @@ def to_matrix(quat_wxyz: np.ndarray) -> np.ndarray:
     return _rotation(quat_wxyz.reshape(-1, 4)).as_matrix().reshape(shape + (3, 3))
 
 
-def rotate(quat_wxyz: np.ndarray, v: np.ndarray, inverse: bool = False) -> np.ndarray:
-    """The vectors ``v`` ``(..., 3)`` turned by the quaternions (w, x, y, z) ``(..., 4)``, normalised
-    first as :func:`to_matrix` does: ``R v``, or ``R^T v`` with ``inverse``. Shapes broadcast.
-
-    ``v + w t + u x t`` with ``t = 2 u x v`` (u the vector part): two cross products per
-    vector instead of a 3 x 3 matrix per quaternion; equal to the matrix product to rounding.
-    """
-    q = np.asarray(quat_wxyz, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, u = q[..., :1], q[..., 1:] * (-1.0 if inverse else 1.0)
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
 def mean_quat(quat_wxyz: np.ndarray) -> np.ndarray:
     """The mean rotation (w, x, y, z), w >= 0, of unit quaternions ``(n, 4)`` spread over less than 180°;
     of each set at once for ``(s, n, 4)``, giving ``(s, 4)``.

@@ -1,8 +1,7 @@
 """The classification passes' fast paths compute what the plain code does.
 
-The resampling as a cached matrix against the spline fitted to the block itself, quaternion
-rotation of a vector against the rotation matrix, a block's arm directions against the matrix
-chain frame by frame, and ``block_frames``' shortcut for sites on the same frames against the
+The resampling as a cached matrix against the spline fitted to the block itself, a block's arm
+directions against the matrix chain frame by frame, and ``block_frames``' shortcut for sites on the same frames against the
 merge of their stamps; seeded, with dropouts and NaN frames.
 """
 
@@ -22,7 +21,7 @@ from pipeline.frames import UwbBatch
 from pipeline.layout import load_layout
 from pipeline.recording.reader import Recording
 from pipeline.recording.synthetic import make_frames
-from pipeline.rotations import rotate, to_matrix
+from pipeline.rotations import to_matrix
 from tests.test_fastframe import _cut  # a batch's frames at the given indices
 
 LAYOUT = load_layout("technaid-5")
@@ -44,21 +43,6 @@ def test_resample_matrix_is_cached_and_read_only() -> None:
     m = resample_matrix(57, 42)
     assert resample_matrix(57, 42) is m and m.shape == (42, 57) and not m.flags.writeable
     np.testing.assert_allclose(m.sum(axis=1), 1.0, atol=1e-12)  # a constant block stays constant
-
-
-@settings(max_examples=40, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.integers(1, 50), st.booleans())
-def test_rotate_is_the_rotation_matrix(seed: int, n: int, inverse: bool) -> None:
-    """``rotate`` of quaternions not quite unit (as a hub sends them) is R v, or R^T v, of the
-    matrix ``to_matrix`` makes of them, for one vector and for one vector per quaternion."""
-    rng = np.random.default_rng(seed)
-    q = rng.normal(size=(n, 4)) * rng.uniform(0.9, 1.1, (n, 1))
-    v = rng.normal(size=(n, 3))
-    r = to_matrix(q)
-    if inverse:
-        r = r.transpose(0, 2, 1)
-    np.testing.assert_allclose(rotate(q, v, inverse), np.einsum("nij,nj->ni", r, v), rtol=0, atol=1e-13)
-    np.testing.assert_allclose(rotate(q, ARM_AXIS, inverse), r @ ARM_AXIS, rtol=0, atol=1e-13)
 
 
 def _recording(seed: int, frames: int, dropouts: bool) -> Recording:

@@ -22,7 +22,7 @@ from pipeline.errors import UserError
 from pipeline.features.resample import flatten, resample
 from pipeline.features.spec import SEGMENTS, FeatureSpec, dg_channels
 from pipeline.recording.reader import Recording
-from pipeline.rotations import rotate
+from pipeline.rotations import to_matrix
 
 #: Direction of an arm segment, proximal to distal joint, in its sensor's frame.
 ARM_AXIS = np.array([0.0, 0.0, -1.0])
@@ -67,9 +67,9 @@ def arm_vectors(rec: Recording, start_ns: int, stop_ns: int, spec: FeatureSpec) 
         sites = (spec.arms.torso,) + tuple(getattr(spec.arms, seg) for seg in SEGMENTS)
         index = _complete(block_frames(rec, sites, start_ns, stop_ns))
         quat = np.stack([site_data(rec, s, "quat")[i] for s, i in zip(sites, index)])  # (5, n, 4)
-        quat = quat[:, np.isfinite(quat).all(axis=(0, 2))]
-        x = rotate(quat[0], rotate(quat[1:], ARM_AXIS), inverse=True)  # R_torso^T R_segment v, (4, n, 3)
-        x = x.transpose(1, 0, 2).reshape(-1, len(names))
+        r = to_matrix(quat[:, np.isfinite(quat).all(axis=(0, 2))])
+        x = (r[0].swapaxes(1, 2) @ (r[1:] @ ARM_AXIS)[..., None])  # R_torso^T R_segment v, (4, n, 3, 1)
+        x = x[..., 0].swapaxes(0, 1).reshape(-1, len(names))
     x = x[np.isfinite(x).all(axis=1)]
     if not len(x):
         raise UserError(f"{rec.path}: no frame in [{start_ns}, {stop_ns}) ns has all of {', '.join(sites)}")

@@ -60,6 +60,7 @@ from pipeline.bundle.load import Bundle
 from pipeline.datasets import NONE
 from pipeline.errors import UserError
 from pipeline.features.arm import ARM_AXIS, arm_vectors, dg_vector
+from pipeline.features.resample import resample_matrix
 from pipeline.features.spec import FeatureSpec
 from pipeline.features.static import sg_vector
 from pipeline.frames import Batch, ImuBatch, UwbBatch
@@ -241,6 +242,9 @@ class Recognizer:
         self.counters = Counters()
         self._last_row: dict[str, bytes] = {}  # each site's last reading, as bytes
         self._repeats: dict[str, int] = {}
+        if "dg" in self.bundle.kinds:  # each DG length's resampling matrix built now, not in a classification pass
+            for n in range(1, math.ceil(self.config.dg_max_s * layout.rate_hz) + 2):
+                resample_matrix(n, self.eta)
 
     # -- input ------------------------------------------------------------------------------
 
