@@ -31,6 +31,9 @@ ARM_AXIS = np.array([0.0, 0.0, -1.0])
 def block_frames(rec: Recording, sites: tuple[str, ...], start_ns: int, stop_ns: int) -> np.ndarray:
     """Frame indices ``(len(sites), n)`` into each site's batch on the union of their stamps in the block; -1 where missing."""
     inside = [rec.imu[s].frames_between(start_ns, stop_ns) for s in sites]
+    first = rec.imu[sites[0]].stamp_ns[inside[0]]
+    if (first[1:] > first[:-1]).all() and all(np.array_equal(rec.imu[s].stamp_ns[i], first) for s, i in zip(sites[1:], inside[1:])):
+        return np.stack(inside)  # the usual block: every site on the same frames, nothing to merge
     stamps = np.unique(np.concatenate([rec.imu[s].stamp_ns[i] for s, i in zip(sites, inside)]))
     index = np.full((len(sites), len(stamps)), -1, dtype=np.int64)
     for row, s, i in zip(index, sites, inside):
@@ -65,7 +68,8 @@ def arm_vectors(rec: Recording, start_ns: int, stop_ns: int, spec: FeatureSpec) 
         index = _complete(block_frames(rec, sites, start_ns, stop_ns))
         quat = np.stack([site_data(rec, s, "quat")[i] for s, i in zip(sites, index)])  # (5, n, 4)
         r = to_matrix(quat[:, np.isfinite(quat).all(axis=(0, 2))])
-        x = np.einsum("nji,snj->nsi", r[0], r[1:] @ ARM_AXIS).reshape(-1, len(names))  # R_torso^T R_segment v
+        x = (r[0].swapaxes(1, 2) @ (r[1:] @ ARM_AXIS)[..., None])  # R_torso^T R_segment v, (4, n, 3, 1)
+        x = x[..., 0].swapaxes(0, 1).reshape(-1, len(names))
     x = x[np.isfinite(x).all(axis=1)]
     if not len(x):
         raise UserError(f"{rec.path}: no frame in [{start_ns}, {stop_ns}) ns has all of {', '.join(sites)}")
