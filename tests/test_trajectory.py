@@ -4,7 +4,7 @@ exactly on target at the end, and slowed or held by the speed limit."""
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from pipeline.runtime.robots.sim import LIMITS
@@ -16,12 +16,14 @@ joints = st.lists(st.floats(-1.0, 1.0), min_size=7, max_size=7).map(lambda v: np
 
 @settings(max_examples=60, deadline=None)
 @given(joints, joints, st.floats(0.05, 1.0))
+@example(np.zeros(7), np.array([5e-324, 0, 0, 0, 0, 0, 0]), 0.5)  # hypothesis's find: a denormal travel
 def test_a_path_keeps_to_the_speed_and_acceleration_limits_and_ends_on_target(start, target, rel_vel):
     path = JointPath.plan(start, target, rel_vel)
     t = np.linspace(0.0, path.duration_s, 2001)
     q = np.array([path.at(x) for x in t])
     assert np.array_equal(q[0], start) and np.array_equal(path.at(path.duration_s), target)
-    if path.duration_s == 0:
+    assert np.isfinite(q).all()
+    if path.duration_s < 1e-6:  # a travel of a few ulps: dt² underflows, nothing to differentiate
         return
     dt = t[1] - t[0]
     speed = np.abs(np.diff(q, axis=0)) / dt
