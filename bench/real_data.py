@@ -152,23 +152,31 @@ STREAM_VARIANTS = {"eq. 1 (paper)": ("--early-end", "0", "--merge", "0"), "hri (
 
 def stream_loso(ws: Path, seeds: list[int]) -> dict:
     """End to end, every recording counted: ``hri eval stream --leave-subject-out`` on the
-    development subjects 6-10 and the test subjects 11-20, each replayed through the live
-    recognizer on a bundle (CNN) made without that subject, once per seed of its training and
-    per variant of the DG end (the paper's eq. 1 and hri's default, in the same run)."""
-    recordings = [p for s in DEVELOPMENT[5:] + TEST for p in sorted((ws / "recordings" / s).glob("*.mcap"))]
-    out: dict = {"recordings": len(recordings), "seeds": seeds, "variants": {}}
+    development subjects 6-10 and, apart, the test subjects 11-20 (so that each report's pooled
+    figures are the scorer's own over that group), each replayed through the live recognizer on a
+    bundle (CNN) made without that subject, once per seed of its training and per variant of the
+    DG end (the paper's eq. 1 and hri's default, in the same run)."""
+    groups = {group: [p for s in members for p in sorted((ws / "recordings" / s).glob("*.mcap"))]
+              for group, members in (("development", DEVELOPMENT[5:]), ("test", TEST))}
+    out: dict = {"recordings": sum(map(len, groups.values())), "seeds": seeds, "variants": {}}
     for variant, options in STREAM_VARIANTS.items():
-        runs = []
-        for seed in seeds:
-            hri(ws, "eval", "stream", "--leave-subject-out", "--model", "cnn", "--seed", str(seed), "--gestures", "eaai",
-                *options, "--no-timelines", *recordings)
-            runs.append(json.loads((ws / "artifacts" / "reports" / "stream-loso.json").read_text()))
-        groups = {}
-        for group, members in (("development", DEVELOPMENT[5:]), ("test", TEST)):
-            pooled = [pool([r["summary"]["subjects"][s] for s in members]) for r in runs]
-            groups[group] = {key: _spread([p[key] for p in pooled]) for key in (*STREAM_FIGURES, "latency_p50_s", "latency_p99_s")}
-        out["variants"][variant] = groups
+        out["variants"][variant] = {}
+        for group, recordings in groups.items():
+            figures = []
+            for seed in seeds:
+                hri(ws, "eval", "stream", "--leave-subject-out", "--model", "cnn", "--seed", str(seed), "--gestures", "eaai",
+                    *options, "--no-timelines", *recordings)
+                figures.append(stream_figures(json.loads((ws / "artifacts" / "reports" / "stream-loso.json").read_text())["summary"]))
+            out["variants"][variant][group] = {key: _spread([f[key] for f in figures]) for key in figures[0]}
     return out
+
+
+def stream_figures(summary: dict) -> dict:
+    """One ``hri eval stream`` report's pooled figures (the scorer's), and its worst subject's p99."""
+    pooled = summary["pooled"]
+    return {**{key: pooled[key]["value"] for key in STREAM_FIGURES},
+            "latency_p50_s": pooled["latency_s"]["p50"], "latency_p99_s": pooled["latency_s"]["p99"],
+            "latency_p99_worst_s": max(f["latency_s"]["p99"] for f in summary["subjects"].values() if f["latency_s"]["p99"] is not None)}
 
 
 def stream_markdown(stream: dict) -> list[str]:
@@ -177,28 +185,16 @@ def stream_markdown(stream: dict) -> list[str]:
               "subjects 6–20 replayed through the live recognizer (deploy's 40 ms batches) on a calibration and CNN "
               "bundle made without its subject; the emitted labels aligned with G1..G9 by edit distance; none dropped "
               f"for being cut wrong. Mean ± sd over training seeds {stream['seeds']}; latency from the end of the "
-              "motion the offline segmentation finds (p99: the worst subject's)."), "",
+              "motion the offline segmentation finds, over the group's events and at the worst subject."), "",
              "| figure | " + " | ".join(f"{v}: subjects 6–10 | **{v}: 11–20**" for v in stream["variants"]) + " |",
              "|---" * (1 + 2 * len(stream["variants"])) + "|"]
     cells = lambda key, fmt: [c for g in stream["variants"].values() for c in (fmt(g["development"][key]), f"**{fmt(g['test'][key])}**")]  # noqa: E731
     for key, name in STREAM_FIGURES.items():
         lines.append(f"| {name} % | " + " | ".join(cells(key, _pct)) + " |")
-    for q in ("p50", "p99"):
-        ms = lambda s: f"{1e3 * s['mean']:.0f} ± {1e3 * s['sd']:.0f}"  # noqa: E731
-        lines.append(f"| latency {q}, ms | " + " | ".join(cells(f"latency_{q}_s", ms)) + " |")
+    ms = lambda s: f"{1e3 * s['mean']:.0f} ± {1e3 * s['sd']:.0f}"  # noqa: E731
+    for key, name in (("latency_p50_s", "latency p50"), ("latency_p99_s", "latency p99"), ("latency_p99_worst_s", "latency p99, worst subject")):
+        lines.append(f"| {name}, ms | " + " | ".join(cells(key, ms)) + " |")
     return lines
-
-
-def pool(subjects: list[dict]) -> dict:
-    """Event precision, recall, F1, the share of exact recordings and latency percentiles pooled over subjects
-    (counts summed; latency percentiles as the median and the worst subject's p99)."""
-    hits, emitted, truth = (sum(f[k] for f in subjects) for k in ("hits", "emitted", "truth"))
-    precision, recall = hits / emitted if emitted else 0.0, hits / truth
-    exact = sum(f["exact"]["k"] for f in subjects) / sum(f["exact"]["n"] for f in subjects)
-    p50 = [f["latency_s"]["p50"] for f in subjects if f["latency_s"]["p50"] is not None]
-    p99 = [f["latency_s"]["p99"] for f in subjects if f["latency_s"]["p99"] is not None]
-    return {"precision": precision, "recall": recall, "f1": 2 * precision * recall / (precision + recall) if hits else 0.0,
-            "exact": exact, "latency_p50_s": float(np.median(p50)), "latency_p99_s": float(max(p99))}
 
 
 def uc2017(shared: Path, ws: Path, seeds: list[int]) -> dict:
