@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import re
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 
 import typer
@@ -20,7 +21,7 @@ from rich.text import Text
 
 from pipeline.errors import UserError
 from pipeline.params import Params
-from pipeline.workspace import Workspace, check_subject
+from pipeline.workspace import Workspace, check_subject, known_subjects
 
 #: C0 controls but tab and newline, DEL, C1 controls: what a terminal would act on.
 _CONTROL = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f]")
@@ -63,11 +64,13 @@ def params() -> Params:
     return Params.load(workspace().root)
 
 
-def subject_list(option: str | None, key: str | None = None) -> list[str]:
-    """Checked subject ids from a comma-separated option, else params.yaml's list ``key``."""
+def known_subject_list(option: str | None, flag: str, key: str | None, present: Iterable[str], holding: str) -> list[str]:
+    """The subject ids of a comma-separated option, else of params.yaml's list ``key``, each checked
+    against the subjects the workspace holds (:func:`~pipeline.workspace.known_subjects`): a
+    mistyped or empty one is one line, before anything runs."""
     if option is None and key is not None:
-        return params().get(key)
-    return [check_subject(s) for s in (option or "").split(",") if s]
+        return known_subjects(params().get(key), present, f"params.yaml {key}", holding)
+    return known_subjects([check_subject(s) for s in (option or "").split(",") if s], present, flag, holding)
 
 
 def frame_range(text: str, option: str) -> tuple[int, int]:

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.common import console, params, progress, subject_list, whole_or_auto, workspace
+from cli.common import console, known_subject_list, params, progress, whole_or_auto, workspace
 from pipeline.artifacts import KINDS, dataset_path
 from pipeline.errors import UserError
 from pipeline.workspace import Workspace
@@ -50,7 +50,7 @@ def build_cmd(
     eta_value = p.get("dataset.eta") if eta is None else whole_or_auto(eta, "--eta")
     spec = FeatureSpec.from_dict({"sg": [q for q in sg.split(",") if q] if sg else p.get("dataset.sg"),
                                   "dg": p.pick(dg, "dataset.dg"), "eta": eta_value}, "options")
-    names = subject_list(subjects, "subjects.all")
+    names = known_subject_list(subjects, "--subjects", "subjects.all", ws.subjects(), "under recordings/")
     segmentation = p.pick(segmentation, "dataset.segmentation")
     if (order is not None) != (segmentation == "order"):
         raise UserError("--order goes with --segmentation order, and --segmentation order needs --order")

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, echo, frame_range, params, progress, subject_list, workspace
+from cli.common import console, echo, frame_range, known_subject_list, params, progress, workspace
 from pipeline.errors import UserError
 from pipeline.recording.reader import read_recording
 from pipeline.recording.select import newest_with
@@ -53,7 +53,7 @@ def calibrate_cmd(
         raise UserError("--w-range and --min-dynamic-s go with --blocks (the block-count fitness)")
     p = params()
     if pooled:
-        owners = subject_list(pooled)
+        owners = known_subject_list(pooled, "--from", None, ws.subjects(), "under recordings/")
     else:
         owners = p.get("subjects.experts") if subject == p.get("dataset.calibration") and not recording else [subject]
     if recording:
@@ -131,8 +131,9 @@ def eval_segmentation(
     from pipeline.segmentation.evaluation import steps, table1, write_reports
 
     ws, p = workspace(), params()
-    names = subject_list(subjects, "subjects.all")
-    experts_list = subject_list(experts, "subjects.experts")
+    recorded = ws.subjects()
+    names = known_subject_list(subjects, "--subjects", "subjects.all", recorded, "under recordings/")
+    experts_list = known_subject_list(experts, "--experts", "subjects.experts", recorded, "under recordings/")
     sessions = {s: newest_with(ws, s, {"calibration-static", "calibration-motion", "composed"}) for s in names}
     motion = MotionParams(w=p.pick(w, "segmentation.w"), k_s=p.pick(k_s, "segmentation.k_s"),
                           population=p.get("segmentation.ga.population"), mutation=p.get("segmentation.ga.mutation"),

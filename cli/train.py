@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, echo, params, progress, subject_list, workspace
+from cli.common import console, echo, known_subject_list, params, progress, workspace
 from pipeline.errors import UserError
 
 
@@ -34,7 +34,7 @@ def train_cmd(
 
     Example: hri train --subjects A,B --model all --seed 0
     """
-    from pipeline.artifacts import dataset_path, workspace_datasets
+    from pipeline.artifacts import dataset_path, dataset_subjects, workspace_datasets
     from pipeline.fileio import sha256_file
     from pipeline.models import store
     from pipeline.training import METHODS, STORABLE, fit_head, labels, select
@@ -43,8 +43,8 @@ def train_cmd(
     methods = METHODS if model == "all" else (model,)
     if any(m not in STORABLE for m in methods):
         raise UserError(f"--model must be {', '.join(STORABLE)} or all, got {model!r}")
-    names = subject_list(subjects, "subjects.train")
     found = workspace_datasets(ws)
+    names = known_subject_list(subjects, "--subjects", "subjects.train", dataset_subjects(found), "in the datasets")
     params_ = train_params(optimizer, seed)
     heads = []
     with progress() as bar:
@@ -90,7 +90,7 @@ def eval_cmd(
     """
     if ctx.invoked_subcommand is not None:
         return
-    from pipeline.artifacts import composed_samples, workspace_datasets
+    from pipeline.artifacts import composed_samples, dataset_subjects, workspace_datasets
     from pipeline.evaluation import classification
     from pipeline.evaluation.outputs import write_reports
     from pipeline.training import STORABLE
@@ -100,12 +100,13 @@ def eval_cmd(
     chosen = [m for m in methods.split(",") if m]
     if not chosen or any(m not in STORABLE for m in chosen):
         raise UserError(f"--methods takes some of {', '.join(STORABLE)}, got {methods!r}")
-    tested = subject_list(subjects) if subjects else sorted({s for ds in found.values() for s in ds.columns["subject"]})
+    held = dataset_subjects(found)
+    tested = known_subject_list(subjects, "--subjects", None, held, "in the datasets") if subjects else held
+    train_subjects = [] if leave_subject_out else known_subject_list(train, "--train", "subjects.train", held, "in the datasets")
     composed = composed_samples(ws, found, tested)
     p = params()
     params_ = train_params(None, p.pick(seed, "eval.seed"))
     baselines = p.pick(baselines, "eval.baselines")
-    train_subjects = subject_list(train, "subjects.train")
     with progress(transient=True) as bar:
         task = bar.add_task("eval", total=None)
         tick = lambda what: bar.update(task, description=what, advance=1)  # noqa: E731

@@ -33,6 +33,11 @@ def workspace_datasets(ws: Workspace) -> dict[str, datasets.Dataset]:
     return found
 
 
+def dataset_subjects(found: dict[str, datasets.Dataset]) -> list[str]:
+    """The subjects with samples in any of the datasets, sorted."""
+    return sorted({s for ds in found.values() for s in ds.columns["subject"]})
+
+
 def calibration_names(ds: datasets.Dataset) -> dict[str, str]:
     """Whose calibration segmented each subject's rows (the dataset's ``calibration`` column)."""
     return dict(zip(ds.columns.get("subject", []), ds.columns.get("calibration", [])))

@@ -5,8 +5,10 @@ The root is ``--workspace DIR``, else ``$HRI_WORKSPACE``, else the current direc
 
 from __future__ import annotations
 
+import difflib
 import os
 import re
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -21,6 +23,22 @@ def check_subject(subject: str) -> str:
     if not _SUBJECT.fullmatch(subject or ""):  # not match: "$" also matches before a final newline
         raise UserError(f"subject id {subject!r} is not allowed: use letters, digits, '_' and '-' (no '/', '..' or spaces)")
     return subject
+
+
+def known_subjects(names: Sequence[str], present: Iterable[str], given: str, holding: str) -> list[str]:
+    """``names`` (from ``given``: an option, or params.yaml's key) when each is one of ``present``,
+    the subjects the workspace holds ``holding`` (e.g. "in the datasets", "under recordings/"); else
+    one line naming the first that is not, with the nearest one held as a suggestion. Without the
+    check a mistyped subject was dropped and the command ran on the others."""
+    held = sorted(set(present))
+    if not names:
+        raise UserError(f"{given}: no subject given ({holding}: {', '.join(held) or 'none'})")
+    for name in names:
+        if name not in held:
+            near = [h for h in held if h.lower() == name.lower()] or difflib.get_close_matches(name, held, n=1)
+            hint = f"; did you mean {near[0]}?" if near else ""
+            raise UserError(f"{given}: no subject {name!r} {holding} (there: {', '.join(held) or 'none'}){hint}")
+    return list(names)
 
 
 def unique_path(folder: Path, stem: str, suffix: str) -> Path:
@@ -68,6 +86,10 @@ class Workspace:
         """A subject's recordings, oldest first (names sort by time)."""
         folder = self.subject_folder(subject)
         return sorted(self._inside(p) for p in folder.glob("*.mcap")) if folder.is_dir() else []
+
+    def subjects(self) -> list[str]:
+        """The subjects with at least one recording, by name."""
+        return sorted({p.parent.name for p in self.all_recordings() if p.parent.parent == self.recordings})
 
     def all_recordings(self) -> list[Path]:
         """Every recording under ``recordings/`` (links that lead out of it refused: the glob does not follow them)."""

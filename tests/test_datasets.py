@@ -118,7 +118,7 @@ def test_foreign_and_corrupt_datasets_are_refused(tmp_path, ws):
 
 def test_subject_without_gesture_recordings_and_dg_without_truth(ws, tmp_path):
     code, _, err = invoke_hri("dataset", "build", "--subjects", "Q", "--segmentation", "oracle", cwd=ws)
-    assert code == 1 and "--protocol gestures" in err
+    assert code == 1 and "no subject 'Q' under recordings/" in err  # issue 20: checked first (tests/test_subjects.py)
     with pytest.raises(UserError, match="unknown segmentation"):
         datasets.gesture_blocks(_recs(ws)[0], "psychic")
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pipeline import datasets
-from pipeline.artifacts import dataset_calibration_path, workspace_datasets
+from pipeline.artifacts import dataset_calibration_path, dataset_subjects, workspace_datasets
 from pipeline.bundle import export
 from pipeline.errors import UserError
 from pipeline.features.spec import FeatureSpec
@@ -69,7 +69,7 @@ def bundle_without(ws: Workspace, subject: str, recipe: Recipe, folder: Path) ->
     bundle as if ``subject`` had never been recorded."""
     found = workspace_datasets(ws)
     first = next(iter(found.values()))
-    others = sorted({s for ds in found.values() for s in ds.columns["subject"]} - {subject})
+    others = [s for s in dataset_subjects(found) if s != subject]
     if not others:
         raise UserError(f"the datasets hold no subject but {subject}: nothing to train a held-out bundle on")
     path = dataset_calibration_path(ws, first, recipe.calibration) if first.meta["mode"] != "oracle" else None

@@ -198,11 +198,16 @@ def test_the_cli_prints_only_through_its_safe_consoles():
             return f"{dotted(expr.value)}.{expr.attr}"
         return expr.id if isinstance(expr, ast.Name) else "?"
 
-    found = [f"{path.name}:{node.lineno} {dotted(node.func)}"
-             for path in sorted((ROOT / "cli").glob("*.py"))
-             for node in ast.walk(ast.parse(path.read_text(), str(path)))
-             if isinstance(node, ast.Call) and dotted(node.func) in banned]
-    assert found == ["common.py:43 print"]  # echo's own
+    def calls(tree, where: str):
+        for node in ast.iter_child_nodes(tree):
+            inside = f"{where}.{node.name}" if isinstance(node, (ast.FunctionDef, ast.ClassDef)) else where
+            if isinstance(node, ast.Call) and dotted(node.func) in banned:
+                yield f"{inside} {dotted(node.func)}"
+            yield from calls(node, inside)
+
+    found = [c for path in sorted((ROOT / "cli").glob("*.py"))
+             for c in calls(ast.parse(path.read_text(), str(path)), path.stem)]
+    assert found == ["common.echo print"]  # echo's own
 
 
 # -- point 8: writes ---------------------------------------------------------------------------
