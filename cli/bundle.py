@@ -9,7 +9,6 @@ import typer
 from rich.table import Table
 
 from cli.common import console, echo, params, workspace
-from pipeline import jsonfiles
 from pipeline.errors import UserError
 
 app = typer.Typer(help="Inspect and verify bundles.", no_args_is_help=True)
@@ -63,6 +62,8 @@ def export_cmd(
     held_out, notes = export.held_out(found, record["subjects"])
     calibration = calibration or dataset_calibration_path(ws, next(iter(found.values())), params().get("dataset.calibration"))
     cal = load_calibration(calibration) if calibration else None
+    from pipeline import jsonfiles
+
     metrics_path = ws.artifacts / "reports" / "metrics.json"
     metrics = jsonfiles.parse(metrics_path.read_bytes(), str(metrics_path)) if metrics_path.is_file() else None
     info = export.manifest_info(found, record, cal, sha256_file(calibration) if calibration else None, metrics, model, notes)

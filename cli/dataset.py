@@ -8,7 +8,6 @@ import typer
 from rich.table import Table
 
 from cli.common import console, known_subject_list, params, progress, whole_or_auto, workspace
-from pipeline.artifacts import KINDS, dataset_path
 from pipeline.errors import UserError
 from pipeline.workspace import Workspace
 
@@ -42,7 +41,7 @@ def build_cmd(
     Example: hri dataset build --subjects S01,S02 --segmentation order --order G1,G2,G3,G4,G5,G6,G7,G8,G9 --dg channels --calibration artifacts/calibration/eaai.json
     """
     from pipeline import datasets
-    from pipeline.artifacts import build_calibrations
+    from pipeline.artifacts import build_calibrations, dataset_path
     from pipeline.features.spec import FeatureSpec
     from pipeline.recording.select import gesture_recordings
 
@@ -74,6 +73,8 @@ def build_cmd(
 
 def _warn_other(ws: Workspace, kind: str) -> None:
     """Say so when an earlier dataset of the other kind is left beside the one just written."""
+    from pipeline.artifacts import dataset_path
+
     stale = dataset_path(ws, kind)
     if stale.is_file():
         console.print(f"note: {stale} is from an earlier build; hri train, eval and export use it too "
@@ -94,6 +95,7 @@ def import_cmd(
     Example: hri dataset import ../shared/datasets/uc2017-static/dataset/SG24_dataset.h5 --variant glove
     """
     from pipeline import datasets, uc2017
+    from pipeline.artifacts import dataset_path
 
     if format != "uc2017":
         raise UserError(f"unknown dataset format {format!r} (known: uc2017)")
@@ -113,6 +115,7 @@ def info_cmd(path: list[Path] = typer.Argument(None, help="Dataset files (defaul
     Example: hri dataset info artifacts/datasets/sg.parquet
     """
     from pipeline import datasets
+    from pipeline.artifacts import KINDS, dataset_path
 
     ws = workspace()
     default = [p for p in (dataset_path(ws, k) for k in KINDS) if p.is_file()]

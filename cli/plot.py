@@ -7,7 +7,6 @@ from pathlib import Path
 import typer
 
 from cli.common import echo, workspace
-from pipeline.recording.reader import read_recording
 
 app = typer.Typer(help="Plots a person can look at.", no_args_is_help=True)
 
@@ -24,6 +23,7 @@ def recording(
     Example: hri plot recording recordings/C/20261216T090000Z.mcap --start 30 --seconds 60
     """
     from pipeline.plots.recording import plot_recording
+    from pipeline.recording.reader import read_recording
 
     target = out or workspace().artifacts / "plots" / f"{path.stem}.png"
     echo(plot_recording(read_recording(path), target, start, seconds))
@@ -43,6 +43,7 @@ def segments(
     """
     from pipeline.plots import save_figure
     from pipeline.plots.segments import segments_figure
+    from pipeline.recording.reader import read_recording
     from pipeline.segmentation.session import segment
     from pipeline.segmentation.store import calibration_path, load_calibration
 
@@ -73,6 +74,7 @@ def dg(
     from pipeline.features.spec import FeatureSpec
     from pipeline.plots import save_figure
     from pipeline.plots.gestures import dg_figure
+    from pipeline.recording.reader import read_recording
 
     ws = workspace()
     ds = datasets.load(dataset or dataset_path(ws, "dg"))

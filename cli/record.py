@@ -10,12 +10,6 @@ from rich.text import Text
 
 from cli.common import console, echo, err_console, params, progress, workspace
 from pipeline.errors import UserError
-from pipeline.protocol import load_protocol
-from pipeline.recorder import completed_steps, record_session
-from pipeline.recording.reader import read_recording
-from pipeline.recording.writer import RecordingWriter
-from pipeline.sources import open_source
-from pipeline.speech import Speaker
 from pipeline.workspace import check_subject
 
 
@@ -38,6 +32,13 @@ def record(
 
     Example: hri record --subject C --source sim --protocol full
     """
+    from pipeline.protocol import load_protocol
+    from pipeline.recorder import completed_steps, record_session
+    from pipeline.recording.reader import read_recording
+    from pipeline.recording.writer import RecordingWriter
+    from pipeline.sources import open_source
+    from pipeline.speech import Speaker
+
     check_subject(subject)
     seed = params().pick(seed, "record.seed")
     proto = load_protocol(protocol)
@@ -94,6 +95,8 @@ def record(
 
 
 def _protocol_of(path: Path) -> str | None:
+    from pipeline.recording.reader import read_recording
+
     try:
         return read_recording(path, strict=False).session.get("protocol")
     except UserError:

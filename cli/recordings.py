@@ -11,12 +11,6 @@ from rich.table import Table
 
 from cli.common import console, echo, progress, workspace
 from pipeline.errors import UserError
-from pipeline.layout import load_layout
-from pipeline.recording import tables
-from pipeline.recording.importer import import_recording
-from pipeline.recording.reader import read_recording
-from pipeline.recording.recover import recover
-from pipeline.recording.stats import summarize
 from pipeline.workspace import check_subject
 
 app = typer.Typer(help="List, inspect, import, export and recover recordings.", no_args_is_help=True)
@@ -28,6 +22,9 @@ def ls() -> None:
 
     Example: hri recordings ls
     """
+    from pipeline.recording.reader import read_recording
+    from pipeline.recording.stats import summarize
+
     ws = workspace()
     paths = ws.all_recordings()
     if not paths:
@@ -58,6 +55,9 @@ def info(
 
     Example: hri recordings info recordings/C/20261216T090000Z.mcap --json
     """
+    from pipeline.recording.reader import read_recording
+    from pipeline.recording.stats import summarize
+
     s = summarize(read_recording(path))
     if as_json:
         echo(json.dumps(s, indent=2))
@@ -98,6 +98,8 @@ def import_(
     Example: hri recordings import wrist.csv --layout my-wrist.yaml --subject S01 --annotations labels.csv
     Example: hri recordings import ../shared/datasets/eaai-inertial-gestures/*.csv --layout layouts/eaai.yaml --match 'subject(?P<s>\\d+)_' --subject 'S{s:0>2}'
     """
+    from pipeline.layout import load_layout
+
     lay = load_layout(layout)
     if len(data) > 1 and (out or annotations):
         raise UserError("--out and --annotations take one table; several tables are named after themselves")
@@ -143,6 +145,8 @@ def _subject(template: str, pattern: re.Pattern | None, path: Path) -> str:
 
 
 def _import_one(data: Path, lay, subject: str, annotations: Path | None, target: Path, out) -> None:
+    from pipeline.recording.importer import import_recording
+
     frames, notes = import_recording(data, lay, subject, target, annotations, lambda line: out.print(
         f"warning: {data.name}: {line}", markup=False, highlight=False, soft_wrap=True))
     out.print(f"imported {frames} frames x {len(lay.sites)} sites, {notes} annotations")
@@ -159,6 +163,9 @@ def export(
 
     Example: hri recordings export recordings/C/20261216T090000Z.mcap --out C.parquet --annotations C-labels.csv
     """
+    from pipeline.recording import tables
+    from pipeline.recording.reader import read_recording
+
     for target, option in ((out, "--out"), (annotations, "--annotations")):  # before writing anything
         if target is not None and target.exists():
             raise UserError(f"{target} exists; choose another {option}")
@@ -180,6 +187,8 @@ def recover_(
 
     Example: hri recordings recover recordings/C/20261216T090000Z.mcap --out C-recovered.mcap
     """
+    from pipeline.recording.recover import recover
+
     r = recover(broken, out)
     state = "closed cleanly" if r.was_complete and not r.problems else "damaged"
     console.print(f"{broken}: {state}; kept {r.chunks} chunks, {r.messages} messages")

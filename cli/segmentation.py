@@ -8,10 +8,6 @@ import typer
 
 from cli.common import console, echo, frame_range, known_subject_list, params, progress, workspace
 from pipeline.errors import UserError
-from pipeline.recording.reader import read_recording
-from pipeline.recording.select import newest_with
-from pipeline.segmentation.session import MotionParams, calibrate, calibrate_by_count, segment
-from pipeline.segmentation.store import calibration_path, load_calibration, save_calibration, write_segments
 from pipeline.workspace import check_subject
 
 
@@ -45,6 +41,11 @@ def calibrate_cmd(
     Example: hri calibrate --subject experts --from A,B
     Example: hri calibrate --subject eaai --from S01,S02,S03,S04,S05 --blocks 9 --w-range 20:100
     """
+    from pipeline.recording.reader import read_recording
+    from pipeline.recording.select import newest_with
+    from pipeline.segmentation.session import MotionParams, calibrate, calibrate_by_count
+    from pipeline.segmentation.store import save_calibration
+
     ws = workspace()
     check_subject(subject)
     if recording and pooled:
@@ -96,6 +97,10 @@ def segment_cmd(
 
     Example: hri segment recordings/C/20261216T090000Z.mcap --calibration artifacts/calibration/A.json
     """
+    from pipeline.recording.reader import read_recording
+    from pipeline.segmentation.session import segment
+    from pipeline.segmentation.store import calibration_path, load_calibration, write_segments
+
     ws = workspace()
     paths = recordings or ws.all_recordings()
     if not paths:
@@ -128,7 +133,9 @@ def eval_segmentation(
 
     Example: hri eval segmentation --subjects A,B,C,D,E,F,G --experts A,B
     """
+    from pipeline.recording.select import newest_with
     from pipeline.segmentation.evaluation import steps, table1, write_reports
+    from pipeline.segmentation.session import MotionParams
 
     ws, p = workspace(), params()
     recorded = ws.subjects()
