@@ -10,6 +10,9 @@
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import pytest
 
 from pipeline.runtime.prtm import Prtm
@@ -29,3 +32,13 @@ def no_motion_without_validation(monkeypatch):
     monkeypatch.setattr(Prtm, "_move", checked)
     yield
     assert not unvalidated, unvalidated
+
+
+@pytest.fixture(scope="module")
+def soak():
+    """bench/soak.py as a module: the soak run and its frame-counting source (tests may use a
+    bench's instruments; bench/ never imports tests/)."""
+    spec = importlib.util.spec_from_file_location("soak", Path(__file__).resolve().parents[2] / "bench" / "soak.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module

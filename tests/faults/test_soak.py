@@ -5,9 +5,7 @@ to the end, every frame the source emitted is processed, memory does not run awa
 screen answered its polls. The latency figures are the bench's to print, not CI's to judge.
 """
 
-import importlib.util
 import time
-from pathlib import Path
 
 import pytest
 
@@ -15,16 +13,7 @@ from pipeline.runtime.screen import Screen
 
 pytestmark = pytest.mark.faults
 
-BENCH = Path(__file__).resolve().parents[2] / "bench" / "soak.py"
 BUNDLE = "artifacts/bundles/hri-1.0.0.onnx"
-
-
-@pytest.fixture(scope="module")
-def soak():
-    spec = importlib.util.spec_from_file_location("soak", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_thirty_seconds_of_live_runtime_lose_no_frame(deploy_workspace, soak):

@@ -337,29 +337,15 @@ class _StallingRobot(DryRobot):
         super().update(now)
 
 
-class _Counting:
-    """The real-time simulated hub, counting the frames it hands out."""
-
-    def __init__(self) -> None:
-        self.inner, self.emitted = SimSource("A", seed=0, realtime=True), 0
-
-    def read(self, until_ns: int) -> Batch:
-        batch = self.inner.read(until_ns)
-        self.emitted += len({int(s) for b in batch.imu for s in b.stamp_ns})
-        return batch
-
-    def __getattr__(self, name):
-        return getattr(self.inner, name)
-
-
 @pytest.mark.parametrize("stall_s", [0.7, 2.0])
-def test_a_stall_of_the_loop_is_not_a_jump_of_the_hub_clock_and_loses_no_frame(bundle, stall_s):
+def test_a_stall_of_the_loop_is_not_a_jump_of_the_hub_clock_and_loses_no_frame(bundle, soak, stall_s):
     """The CI soak's lost frame: on main a pass that stalled over the clock tolerance had the next
     pass read one period of the backlog, whose stamps advanced less than the host clock did: a
     "sensor clock jumped" safe stop, and that pass's frame dropped. Now the next pass reads the
     backlog up to the host's now, and the check compares both up to the same instant."""
     seg = bundle.manifest["segmentation"]
-    source, robot, transcript = _Counting(), _StallingRobot(at_s=0.5, stall_s=stall_s), io.StringIO()
+    source = soak.CountingSource(SimSource("A", seed=0, realtime=True), PASS_NS)  # the real-time hub, its frames counted
+    robot, transcript = _StallingRobot(at_s=0.5, stall_s=stall_s), io.StringIO()
     runtime = Runtime(bundle, source, robot, load_tasks(), load_mapping(), seg["thresholds"], seg["w"], seg["k_s"],
                       transcript=transcript)
     runtime.start()
