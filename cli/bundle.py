@@ -37,6 +37,7 @@ def export_cmd(
 
     Example: hri export --model mlp --version 1.0.0 --sign keys/lab.key
     """
+    from pipeline import jsonfiles
     from pipeline.artifacts import dataset_calibration_path, dataset_path, workspace_datasets
     from pipeline.bundle import export
     from pipeline.bundle.signing import key_id, load_private
@@ -62,8 +63,6 @@ def export_cmd(
     held_out, notes = export.held_out(found, record["subjects"])
     calibration = calibration or dataset_calibration_path(ws, next(iter(found.values())), params().get("dataset.calibration"))
     cal = load_calibration(calibration) if calibration else None
-    from pipeline import jsonfiles
-
     metrics_path = ws.artifacts / "reports" / "metrics.json"
     metrics = jsonfiles.parse(metrics_path.read_bytes(), str(metrics_path)) if metrics_path.is_file() else None
     info = export.manifest_info(found, record, cal, sha256_file(calibration) if calibration else None, metrics, model, notes)

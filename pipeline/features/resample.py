@@ -33,7 +33,8 @@ def resample_matrix(n: int, eta_out: int) -> np.ndarray:
 
     Spline interpolation is linear in the values, so the spline of each unit frame, sampled,
     is one column; a block is then one product instead of a spline fit (equal to it to
-    rounding, ~1e-16 relative). Cached per (n, eta_out): live blocks come in few lengths.
+    rounding, ~1e-16 relative). Cached per (n, eta_out); the live recognizer builds the lengths it
+    can meet when it starts, so that no classification pass pays for one.
     """
     basis = make_interp_spline(np.linspace(0.0, 1.0, n), np.eye(n), k=min(3, n - 1), axis=0)
     matrix = basis(np.linspace(0.0, 1.0, eta_out))
