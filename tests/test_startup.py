@@ -3,7 +3,7 @@
 Every command took 1.8–2.1 s to start (``hri --help`` included), because scipy (through the
 rotations, the filters and the resampling), the datasets and the segmentation were imported by
 the CLI modules. They are imported where a command uses them; what ``hri --help`` costs against a
-bare ``import typer`` is bench/README.md's figure, not a test's."""
+bare ``import typer`` is bench/startup.py's figure (bench/README.md), not a test's."""
 
 from __future__ import annotations
 
