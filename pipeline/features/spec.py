@@ -11,11 +11,13 @@ In YAML (every field optional; the defaults are the paper's)::
 
 ``arms`` maps the body parts of the arm model to the layout's site names (technaid-5's by
 default). ``euler`` and ``quat`` come from any site with an orientation (quat or euler).
+:func:`layout_spec` fits a spec to a layout that lacks what it needs (acc and gyr, raw channels).
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from collections.abc import Collection
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 from pipeline.errors import UserError
@@ -26,6 +28,8 @@ DG_KINDS = ("arm_vectors", "channels")
 ORIENTATION = ("quat", "euler")
 #: The arm segments in eq. 12's order (o_a1, o_a2, o_f1, o_f2).
 SEGMENTS = ("right_upper_arm", "left_upper_arm", "right_forearm", "left_forearm")
+#: The SG vector of a layout that lacks what the configured one needs (no orientation): its raw quantities.
+RAW_SG = ("acc", "gyr")
 
 
 @dataclass(frozen=True)
@@ -98,25 +102,34 @@ class FeatureSpec:
         """The YAML form, fully spelled out; ``from_dict(to_dict())`` is the identity."""
         return {"sg": list(self.sg), "dg": self.dg, "eta": self.eta, "arms": asdict(self.arms)}
 
-    def check(self, layout: Layout, kinds: tuple[str, ...] = ("sg", "dg")) -> None:
-        """Raise a UserError naming the field and the site or quantity if ``layout`` can't provide this
-        spec's vectors of ``kinds``."""
-        for q in self.sg if "sg" in kinds else ():
-            if not any(quantity_axes(s, q) for s in layout.sites):
-                needs = "an orientation (quat or euler)" if q in ORIENTATION else q
-                raise UserError(f"feature spec: field 'sg': {q} needs a site with {needs}; layout {layout.name!r} has none")
-        if "dg" not in kinds:
-            return
+    def problem(self, layout: Layout, kind: str) -> str | None:
+        """Why ``layout`` can't provide this spec's vectors of ``kind`` (sg or dg), naming the field
+        and the site or quantity; None if it can."""
+        if kind == "sg":
+            for q in self.sg:
+                if not any(quantity_axes(s, q) for s in layout.sites):
+                    needs = "an orientation (quat or euler)" if q in ORIENTATION else q
+                    return f"feature spec: field 'sg': {q} needs a site with {needs}; layout {layout.name!r} has none"
+            return None
         if self.dg == "channels" and not dg_channels(layout):
-            raise UserError(f"feature spec: field 'dg': channels needs acc or gyr channels; layout {layout.name!r} has none")
+            return f"feature spec: field 'dg': channels needs acc or gyr channels; layout {layout.name!r} has none"
         if self.dg == "arm_vectors":
             for part, site in asdict(self.arms).items():
                 if site not in layout.site_names:
-                    raise UserError(f"feature spec: field 'arms.{part}': dg arm_vectors needs site {site!r}, "
-                                    f"which layout {layout.name!r} lacks (sites: {', '.join(layout.site_names)})")
+                    return (f"feature spec: field 'arms.{part}': dg arm_vectors needs site {site!r}, "
+                            f"which layout {layout.name!r} lacks (sites: {', '.join(layout.site_names)})")
                 if not quantity_axes(layout.site(site), "quat"):
-                    raise UserError(f"feature spec: field 'arms.{part}': dg arm_vectors needs an orientation "
-                                    f"(quat or euler) on site {site!r}, which layout {layout.name!r} lacks")
+                    return (f"feature spec: field 'arms.{part}': dg arm_vectors needs an orientation "
+                            f"(quat or euler) on site {site!r}, which layout {layout.name!r} lacks")
+        return None
+
+    def check(self, layout: Layout, kinds: tuple[str, ...] = ("sg", "dg")) -> None:
+        """Raise a UserError naming the field and the site or quantity if ``layout`` can't provide this
+        spec's vectors of ``kinds``."""
+        for kind in kinds:
+            why = self.problem(layout, kind)
+            if why:
+                raise UserError(why)
 
     def sg_groups(self, layout: Layout) -> tuple[tuple[str, str, tuple[str, ...]], ...]:
         """(site, quantity, axes) of the static vector in order: quantity by quantity, sites in layout order."""
@@ -133,3 +146,17 @@ class FeatureSpec:
         if self.dg == "channels":
             return tuple(c.name for c in dg_channels(layout))
         return tuple(f"{getattr(self.arms, seg)}.dir.{a}" for seg in SEGMENTS for a in "xyz")
+
+
+def layout_spec(layout: Layout, spec: FeatureSpec, explicit: Collection[str] = ()) -> FeatureSpec:
+    """``spec`` (params.yaml's dataset section, or options) fitted to ``layout``: each kind (sg, dg)
+    not in ``explicit`` (given on the command line) that the layout cannot provide becomes what it
+    can, the layout's acc and gyr as the SG vector (``RAW_SG``) and its raw channels as DG frames,
+    so a layout without orientation needs no flags. Explicit kinds are kept: :meth:`FeatureSpec.check`
+    then says what the layout lacks."""
+    if "sg" not in explicit and spec.problem(layout, "sg"):
+        raw = tuple(q for q in RAW_SG if any(s.has(q) for s in layout.sites))
+        spec = replace(spec, sg=raw or spec.sg)
+    if "dg" not in explicit and spec.problem(layout, "dg") and dg_channels(layout):
+        spec = replace(spec, dg="channels")
+    return spec
