@@ -88,32 +88,36 @@ def calibrate_cmd(
 
 def segment_cmd(
     recordings: list[Path] = typer.Argument(None, help="Recordings (default: every recording in the workspace)."),
-    calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Calibration JSON (default: the recording subject's)."),
+    calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Calibration JSON (default: the recording subject's, "
+                                            "else the shared artifacts/calibration/<dataset.calibration>.json, the experts')."),
 ) -> None:
     """Segment recordings into static and dynamic blocks; one Parquet table per recording.
 
     Writes artifacts/segments/<subject>/<recording>.parquet with recording, start/stop in
-    frames and seconds, the live detection time of each block's end, and its kind.
+    frames and seconds, the live detection time of each block's end, and its kind. Each
+    line names the calibration used.
 
     Example: hri segment recordings/C/20261216T090000Z.mcap --calibration artifacts/calibration/A.json
     """
     from pipeline.recording.reader import read_recording
     from pipeline.segmentation.session import segment
-    from pipeline.segmentation.store import calibration_path, load_calibration, write_segments
+    from pipeline.segmentation.store import calibration_path, load_calibration, segment_calibration, write_segments
 
     ws = workspace()
     paths = recordings or ws.all_recordings()
     if not paths:
         raise UserError(f"no recordings under {ws.recordings}")
-    fixed = load_calibration(calibration) if calibration else None
-    with progress() as bar:
+    shared, fixed = params().get("dataset.calibration"), load_calibration(calibration) if calibration else None
+    with progress(transient=True) as bar:  # each recording's line stays; an error is then the last line
         task = bar.add_task("segment", total=len(paths))
         for path in paths:
             rec = read_recording(path)
-            cal = fixed or load_calibration(calibration_path(ws, rec.subject))
-            table, blocks = segment(rec, cal)
+            used = calibration or segment_calibration(ws, rec.subject, shared)
+            table, blocks = segment(rec, fixed or load_calibration(used))
             out = write_segments(ws, rec, table, blocks)
-            bar.console.print(f"{path}: {int(blocks.dynamic.sum())} dynamic, {int((~blocks.dynamic).sum())} static blocks -> {out}")
+            why = "" if calibration or used == calibration_path(ws, rec.subject) else f", as {rec.subject} has no calibration of their own"
+            bar.console.print(f"{path}: {int(blocks.dynamic.sum())} dynamic, {int((~blocks.dynamic).sum())} static blocks "
+                              f"with {used}{why} -> {out}")
             bar.advance(task)
 
 

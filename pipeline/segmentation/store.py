@@ -23,6 +23,20 @@ def calibration_path(ws: Workspace, subject: str) -> Path:
     return ws.artifacts / "calibration" / f"{subject}.json"
 
 
+def segment_calibration(ws: Workspace, subject: str, shared: str) -> Path:
+    """The calibration that segments ``subject``'s recordings by default: their own, else the one
+    named ``shared`` (params.yaml's dataset.calibration: the experts', which segments everyone's
+    sessions in a dataset build; ``own``: none other)."""
+    names = [subject] if shared == "own" else [subject, shared]
+    for name in names:
+        if calibration_path(ws, name).is_file():
+            return calibration_path(ws, name)
+    paths = [str(calibration_path(ws, n)) for n in names]
+    missing = f"neither {paths[0]} nor {paths[1]} exists" if len(paths) == 2 else f"{paths[0]} does not exist"
+    raise UserError(f"no calibration for subject {subject}: {missing} "
+                    f"(make one with: {' or '.join(f'hri calibrate --subject {n}' for n in names)})")
+
+
 def load_calibration(path: Path) -> Calibration:
     """A calibration file; one-line errors when it is missing or damaged."""
     if not path.is_file():
