@@ -16,15 +16,15 @@ app = typer.Typer(help="Build and inspect the classifier datasets.", no_args_is_
 
 @app.command("build")
 def build_cmd(
-    subjects: str | None = typer.Option(None, "--subjects", help="Subjects whose recordings to use, comma-separated (default: params.yaml subjects.all)."),
+    subjects: str | None = typer.Option(None, "--subjects", help="Subjects whose recordings to use, comma-separated (default: every subject under recordings/; params.yaml subjects.all is not consulted)."),
     segmentation: str | None = typer.Option(None, "--segmentation", help="oracle (annotated blocks), motion (calibrated segmentation; "
                                             "dataset.segmentation) or order (dynamic blocks labelled by --order, for unannotated recordings)."),
     order: str | None = typer.Option(None, "--order", help="With --segmentation order: the DG labels in the order every recording "
                                      "performs them, e.g. G1,G2,G3; recordings cut into another number of blocks are left out."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="With motion: one calibration JSON for every subject "
                                             "(default: artifacts/calibration/<dataset.calibration>.json; 'own' in params.yaml: each subject's)."),
-    sg: str | None = typer.Option(None, "--sg", help="Quantities of the SG vector, in order (eq. 10-11; dataset.sg)."),
-    dg: str | None = typer.Option(None, "--dg", help="arm_vectors (eq. 12) or channels (raw acc/gyr, layouts without orientation; dataset.dg)."),
+    sg: str | None = typer.Option(None, "--sg", help="Quantities of the SG vector, in order (eq. 10-11; default: dataset.sg, or acc,gyr when the layout lacks what dataset.sg needs, e.g. an orientation)."),
+    dg: str | None = typer.Option(None, "--dg", help="arm_vectors (eq. 12) or channels (raw acc/gyr; default: dataset.dg, or channels when the layout lacks the arm sites and orientations arm_vectors needs)."),
     eta: str | None = typer.Option(None, "--eta", help="DG frames after resampling (eq. 13), or auto (the shortest DG; dataset.eta)."),
     none: bool | None = typer.Option(None, "--none/--no-none", help="Blocks inside the work stretches of recordings with work steps "
                                      "(--protocol shift) as 'none' (not a gesture) samples (dataset.none; motion segmentation only)."),
@@ -38,36 +38,27 @@ def build_cmd(
 
     Example: hri dataset build --subjects A,B,C --segmentation oracle --eta 42
     Example: hri dataset build --segmentation motion --calibration artifacts/calibration/experts.json
-    Example: hri dataset build --subjects S01,S02 --segmentation order --order G1,G2,G3,G4,G5,G6,G7,G8,G9 --dg channels --calibration artifacts/calibration/eaai.json
+    Example: hri dataset build --subjects S01,S02 --segmentation order --order G1,G2,G3,G4,G5,G6,G7,G8,G9 --calibration artifacts/calibration/eaai.json
     """
     from pipeline import datasets
-    from pipeline.artifacts import build_calibrations, dataset_path
-    from pipeline.features.spec import FeatureSpec
-    from pipeline.recording.select import gesture_recordings
+    from pipeline.prepare import DatasetOptions, build_datasets, plan_datasets
 
-    ws, p = workspace(), params()
-    eta_value = p.get("dataset.eta") if eta is None else whole_or_auto(eta, "--eta")
-    spec = FeatureSpec.from_dict({"sg": [q for q in sg.split(",") if q] if sg else p.get("dataset.sg"),
-                                  "dg": p.pick(dg, "dataset.dg"), "eta": eta_value}, "options")
-    names = known_subject_list(subjects, "--subjects", "subjects.all", ws.subjects(), "under recordings/")
-    segmentation = p.pick(segmentation, "dataset.segmentation")
-    if (order is not None) != (segmentation == "order"):
-        raise UserError("--order goes with --segmentation order, and --segmentation order needs --order")
-    labels = [lb for lb in (order or "").split(",") if lb]
-    none = p.get("dataset.none") and segmentation == "motion" if none is None else none
-    recs = gesture_recordings(ws, names, steps=segmentation != "order")
-    calibration_of = build_calibrations(ws, segmentation, calibration, p.get("dataset.calibration"), p.get("subjects.experts"))
+    ws = workspace()
+    names = known_subject_list(subjects, "--subjects", None, ws.subjects(), "under recordings/") if subjects is not None else None
+    options = DatasetOptions(names, segmentation, [lb for lb in order.split(",") if lb] if order is not None else None, calibration,
+                             sg=[q for q in sg.split(",") if q] if sg else None, dg=dg,
+                             eta=None if eta is None else whole_or_auto(eta, "--eta"), none=none)
+    plan = plan_datasets(ws, params(), options)
     with progress(transient=True) as bar:
-        task = bar.add_task("features", total=len(recs))
-        sg_ds, dg_ds = datasets.build(recs, spec, segmentation, calibration_of, lambda: bar.advance(task), labels, none)
-    for ds in (sg_ds, dg_ds) if segmentation != "order" else (dg_ds,):
-        path = datasets.write(ds, dataset_path(ws, ds.kind))
+        task = bar.add_task("features", total=len(plan.recordings))
+        written = build_datasets(ws, plan, lambda: bar.advance(task))
+    for ds, path in written:
         rejects = ds.columns.get("label", []).count(datasets.NONE)
         console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features -> {path}"
                       + (f" ({rejects} of them {datasets.NONE}: blocks of work and transitions)" if rejects else ""))
-    if segmentation == "order":
-        used = len(set(dg_ds.columns["recording"]))
-        console.print(f"{used} of {len(recs)} recordings were cut into exactly {len(labels)} dynamic blocks and give samples")
+    if plan.segmentation == "order":
+        used = len(set(written[0][0].columns["recording"]))
+        console.print(f"{used} of {len(plan.recordings)} recordings were cut into exactly {len(plan.order)} dynamic blocks and give samples")
         _warn_other(ws, "sg")
 
 

@@ -41,10 +41,7 @@ def calibrate_cmd(
     Example: hri calibrate --subject experts --from A,B
     Example: hri calibrate --subject eaai --from S01,S02,S03,S04,S05 --blocks 9 --w-range 20:100
     """
-    from pipeline.recording.reader import read_recording
-    from pipeline.recording.select import newest_with
-    from pipeline.segmentation.session import MotionParams, calibrate, calibrate_by_count
-    from pipeline.segmentation.store import save_calibration
+    from pipeline.prepare import calibration_owners, make_calibration, motion_params
 
     ws = workspace()
     check_subject(subject)
@@ -56,23 +53,10 @@ def calibrate_cmd(
     if pooled:
         owners = known_subject_list(pooled, "--from", None, ws.subjects(), "under recordings/")
     else:
-        owners = p.get("subjects.experts") if subject == p.get("dataset.calibration") and not recording else [subject]
-    if recording:
-        recs = [read_recording(p) for p in recording]
-    elif blocks is not None:
-        recs = [read_recording(path) for s in owners for path in ws.subject_recordings(s)]
-        if not recs:
-            raise UserError(f"no recordings of {', '.join(owners)} under {ws.recordings}")
-    else:
-        recs = [newest_with(ws, s, {"calibration-static", "calibration-motion"}) for s in owners]
-    motion = MotionParams(p.pick(w, "segmentation.w"), p.pick(k_s, "segmentation.k_s"), p.pick(population, "segmentation.ga.population"),
-                          p.pick(mutation, "segmentation.ga.mutation"), p.pick(generations, "segmentation.ga.generations"),
-                          p.pick(seed, "segmentation.ga.seed"), min_dynamic_s=min_dynamic_s)
-    if blocks is None:
-        cal = calibrate(recs, subject, motion)
-    else:
-        cal = calibrate_by_count(recs, subject, blocks, motion, frame_range(w_range, "--w-range") if w_range else None)
-    out = save_calibration(ws, cal)
+        owners = [subject] if recording else calibration_owners(p, subject)
+    motion = motion_params(p, w, k_s, population, mutation, generations, seed, min_dynamic_s)
+    cal, out = make_calibration(ws, subject, motion, owners, recording or (), blocks,
+                                frame_range(w_range, "--w-range") if w_range else None)
     what = "calibration error" if blocks is None else f"recordings not cut into {blocks} blocks"
     console.print(f"subject {subject}: {len(cal.features)} features, {what} {100 * cal.error:.1f} % after "
                   f"{motion.generations} generations (best fitness at first {100 * cal.history[0]:.1f} %), w = {cal.params.w}")
@@ -139,16 +123,14 @@ def eval_segmentation(
     """
     from pipeline.recording.select import newest_with
     from pipeline.segmentation.evaluation import steps, table1, write_reports
-    from pipeline.segmentation.session import MotionParams
+    from pipeline.prepare import motion_params
 
     ws, p = workspace(), params()
     recorded = ws.subjects()
     names = known_subject_list(subjects, "--subjects", "subjects.all", recorded, "under recordings/")
     experts_list = known_subject_list(experts, "--experts", "subjects.experts", recorded, "under recordings/")
     sessions = {s: newest_with(ws, s, {"calibration-static", "calibration-motion", "composed"}) for s in names}
-    motion = MotionParams(w=p.pick(w, "segmentation.w"), k_s=p.pick(k_s, "segmentation.k_s"),
-                          population=p.get("segmentation.ga.population"), mutation=p.get("segmentation.ga.mutation"),
-                          generations=p.get("segmentation.ga.generations"), seed=p.pick(seed, "segmentation.ga.seed"))
+    motion = motion_params(p, w=w, k_s=k_s, seed=seed)
     with progress(transient=True) as bar:
         task = bar.add_task("Table 1", total=steps(len(names)))
         result = table1(sessions, experts_list, motion, tolerance=p.pick(tolerance, "segmentation.tolerance"),
