@@ -29,6 +29,9 @@ def train_cmd(
 ) -> None:
     """Train the SG (30-50-8) and DG (504-20-4) classifiers and store them in artifacts/models/.
 
+    On a workspace that holds recordings but no datasets, first makes the calibration and the
+    datasets as hri calibrate and a plain hri dataset build would (and says so); later runs reuse them.
+
     MLPs are stored as torch state dicts, SVMs as ONNX, scalers and the training record
     (curves, timings, dataset sha256) as JSON.
 
@@ -37,12 +40,19 @@ def train_cmd(
     from pipeline.artifacts import dataset_path, dataset_subjects, workspace_datasets
     from pipeline.fileio import sha256_file
     from pipeline.models import store
+    from pipeline.prepare import training_steps
     from pipeline.training import METHODS, STORABLE, fit_head, labels, select
 
     ws = workspace()
     methods = METHODS if model == "all" else (model,)
     if any(m not in STORABLE for m in methods):
         raise UserError(f"--model must be {', '.join(STORABLE)} or all, got {model!r}")
+    steps = training_steps(ws, params())
+    if steps:  # recordings only: checked against them before the calibration and datasets are made
+        known_subject_list(subjects, "--subjects", "subjects.train", ws.subjects(), "under recordings/")
+    for step in steps:
+        console.print(step.says)
+        step.run()
     found = workspace_datasets(ws)
     names = known_subject_list(subjects, "--subjects", "subjects.train", dataset_subjects(found), "in the datasets")
     params_ = train_params(optimizer, seed)
