@@ -11,7 +11,7 @@ import pytest
 from conftest import PARTIAL_LAYOUT, invoke_hri, simulate
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from test_real_data import device_workspace  # noqa: F401 - a fixture
+import test_real_data
 
 from pipeline import datasets
 from pipeline.errors import UserError
@@ -23,8 +23,9 @@ from pipeline.workspace import Workspace
 
 ORDER = "D1,D2,D3,D4"
 EAAI = load_layout(Path(__file__).parents[1] / "layouts" / "eaai.yaml")  # acc and gyr only
-#: A quick GA and small MLPs: these tests check what is made and when, not how well.
-QUICK = "segmentation: {ga: {generations: 4, population: 12}}\ntrain: {max_iter: 40, sg: {hidden: 8}, dg: {hidden: 8}}\n"
+device_workspace = test_real_data.device_workspace  # its imported device takes, a fixture of this module too
+#: A quick GA: these tests check what is made and when, not how well.
+QUICK = "segmentation: {ga: {generations: 4, population: 12}}\n"
 
 
 @pytest.fixture(scope="module")
