@@ -64,8 +64,14 @@ def build_calibrations(ws: Workspace, segmentation: str, calibration: Path | Non
     if calibration is None and segmentation != "oracle" and default != "own":
         calibration = calibration_path(ws, default)
         if not calibration.is_file():
-            raise UserError(f"calibration not found: {calibration} (make it with: hri calibrate --subject "
-                            f"{default} --from {','.join(experts)}; or build with --segmentation oracle)")
+            recorded = ws.subjects()
+            if set(experts) <= set(recorded):
+                raise UserError(f"calibration not found: {calibration} (make it with: hri calibrate --subject "
+                                f"{default} --from {','.join(experts)}; or build with --segmentation oracle)")
+            raise UserError(f"calibration not found: {calibration}, and subjects.experts {', '.join(experts)} are not all "
+                            f"recorded (make it from others with: hri calibrate --subject {default} --from {','.join(recorded)}; "
+                            "or segment each subject with their own: dataset.calibration: own in params.yaml; "
+                            "or build with --segmentation oracle)")
     shared = load_calibration(calibration) if calibration else None
     return lambda s: shared or load_calibration(calibration_path(ws, s))
 

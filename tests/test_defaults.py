@@ -101,6 +101,9 @@ def test_segment_falls_back_to_the_experts_calibration_and_says_so(device, tmp_p
     code, _, err = invoke_hri("segment", cwd=bare)
     assert code == 1 and len(err.strip().splitlines()) == 1
     assert "no calibration for subject P01: neither artifacts/calibration/P01.json nor artifacts/calibration/experts.json exists" in err
+    code, _, err = invoke_hri("dataset", "build", "--segmentation", "order", "--order", ORDER, cwd=bare)
+    assert code == 1 and "subjects.experts A, B are not all recorded (make it from others with: " \
+                         "hri calibrate --subject experts --from P01,P02,P03" in err
 
 
 @pytest.fixture(scope="module")
