@@ -67,6 +67,7 @@ stages:
       - artifacts/segments
 
   dataset:  # SG and DG feature vectors (eq. 10-15) of the motion-segmented blocks; the shifts' work blocks as 'none'
+    # (plain `hri dataset build` takes every subject under recordings/: here subjects.all's, listed below)
     cmd: hri dataset build
     deps:
       - artifacts/calibration/experts.json
