@@ -163,8 +163,8 @@ stages:
       - artifacts/models
       - artifacts/datasets
       - artifacts/calibration/experts.json
-      - artifacts/reports/metrics.json
       - pipeline/bundle
+      - pipeline/evaluation/bundled.py
     params:
       - export
     outs:

@@ -30,17 +30,18 @@ def export_cmd(
 
     Scaling is inside the graph (raw feature vectors in, probabilities out). The manifest
     (metadata_props["hri.manifest"]) holds the labels, layout, feature spec, segmentation
-    defaults, training subjects and dataset hashes, evaluation metrics, versions, reference
+    defaults, training subjects and dataset hashes, the bundle's heads scored on the datasets'
+    subjects they were not trained on (hri eval --bundle scores them alike), versions, reference
     outputs and a content hash. Export fails if ONNX Runtime and torch / scikit-learn
     disagree on a held-out sample by more than 1e-5 or in any decision. With --sign the
     bundle carries an Ed25519 signature, which hri deploy --robot kst://… requires.
 
     Example: hri export --model mlp --version 1.0.0 --sign keys/lab.key
     """
-    from pipeline import jsonfiles
     from pipeline.artifacts import dataset_calibration_path, dataset_path, workspace_datasets
     from pipeline.bundle import export
     from pipeline.bundle.signing import key_id, load_private
+    from pipeline.evaluation.bundled import describe as describe_evaluation
     from pipeline.fileio import sha256_file
     from pipeline.models import store
     from pipeline.segmentation.store import load_calibration
@@ -63,13 +64,17 @@ def export_cmd(
     held_out, notes = export.held_out(found, record["subjects"])
     calibration = calibration or dataset_calibration_path(ws, next(iter(found.values())), params().get("dataset.calibration"))
     cal = load_calibration(calibration) if calibration else None
-    metrics_path = ws.artifacts / "reports" / "metrics.json"
-    metrics = jsonfiles.parse(metrics_path.read_bytes(), str(metrics_path)) if metrics_path.is_file() else None
-    info = export.manifest_info(found, record, cal, sha256_file(calibration) if calibration else None, metrics, model, notes)
-    path, manifest = export.write(ws.artifacts / "bundles", {k: heads[(k, model)] for k in found}, held_out, info, version, key)
+    info = export.manifest_info(found, record, cal, sha256_file(calibration) if calibration else None, notes)
+    path, manifest = export.write(ws.artifacts / "bundles", {k: heads[(k, model)] for k in found}, held_out, info, version, key,
+                                  export.evaluation_samples(found, record["subjects"]))
     for kind, p in manifest["parity"].items():
         console.print(f"{kind.upper()} {model}: ONNX Runtime = {'scikit-learn' if model == 'svm' else 'torch'} on "
                       f"{p['samples']} held-out samples (max |Δp| {p['max_abs_diff']:.1e}, same decisions)")
+    evaluation = manifest["evaluation"]
+    if evaluation["heads"]:
+        console.print(f"evaluation: {describe_evaluation(evaluation)}", highlight=False)
+    else:
+        echo(f"hri: warning: {describe_evaluation(evaluation)} (the manifest holds no figure)", err=True)
     if cal is None:
         console.print("no calibration shipped: hri deploy will need --calibration")
     console.print(f"bundle {manifest['version']}, {path.stat().st_size / 1024:.0f} KiB, sha256 {manifest['content_sha256'][:16]}…, "
@@ -88,6 +93,7 @@ def inspect_cmd(
     """
     from pipeline.bundle.gates import describe as describe_gates
     from pipeline.bundle.load import read_manifest
+    from pipeline.evaluation.bundled import describe as describe_evaluation
 
     m = read_manifest(path)
     if as_json:
@@ -110,8 +116,7 @@ def inspect_cmd(
     tr = m.get("training", {})
     table.add_row("training", f"subjects {','.join(tr.get('subjects', []))}; datasets "
                   + ", ".join(f"{k} {v[:12]}…" for k, v in tr.get("datasets", {}).items()))
-    means = {k: v for k, v in m.get("evaluation", {}).items() if k.endswith("mean_accuracy")}
-    table.add_row("evaluation", ", ".join(f"{k} {100 * v:.1f} %" for k, v in means.items()) or "none (hri eval before export)")
+    table.add_row("evaluation", describe_evaluation(m.get("evaluation")))
     table.add_row("parity", ", ".join(f"{k.upper()} {p['max_abs_diff']:.1e} on {p['samples']}" for k, p in m.get("parity", {}).items()))
     table.add_row("producer", ", ".join(f"{k} {v}" for k, v in m.get("producer", {}).items()))
     table.add_row("content sha256", m["content_sha256"])

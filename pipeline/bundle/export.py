@@ -6,7 +6,9 @@ network written node by node (:mod:`pipeline.bundle.networks`, softmax included)
 probability tensor; libsvm's vote output is dropped: the decision rule is the argmax of the
 probabilities, offline and live). Before the bundle is written, ONNX Runtime's outputs, run
 as the runtime runs them, are compared with the heads' own (torch, or the SVM as converted
-right after fitting, see :func:`pipeline.models.svm.GestureSVM.to_onnx`) on held-out samples.
+right after fitting, see :func:`pipeline.models.svm.GestureSVM.to_onnx`) on held-out samples,
+and the graph is scored on the subjects its heads were not trained on: the manifest's
+``evaluation`` (:func:`pipeline.evaluation.bundled.score`, as ``hri eval --bundle`` scores it).
 """
 
 from __future__ import annotations
@@ -20,6 +22,8 @@ from onnx import compose, helper, numpy_helper
 
 from pipeline.bundle import manifest as mf
 from pipeline.errors import UserError
+from pipeline.evaluation import bundled
+from pipeline.evaluation.bundled import Samples
 from pipeline.training import Head
 
 #: The ai.onnx opset of every head graph (skl2onnx produces it; the torch heads are written in it).
@@ -107,22 +111,28 @@ def _head_info(kind: str, head: Head) -> dict[str, Any]:
 
 
 def build(heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np.ndarray]],
-          info: dict[str, Any], version: str, key: Any = None) -> tuple[bytes, dict[str, Any]]:
+          info: dict[str, Any], version: str, key: Any = None, evaluate: Samples | None = None) -> tuple[bytes, dict[str, Any]]:
     """The bundle's bytes and manifest, signed with ``key`` (an Ed25519 private key) if given.
 
     ``heads`` and ``held_out`` (samples, labels) are keyed by ``sg`` and/or ``dg``; ``info`` holds
-    the manifest's descriptive fields (layout, feature_spec, segmentation, training, metrics,
-    producer). Refuses (UserError) when ONNX Runtime and the heads disagree on a held-out sample.
+    the manifest's descriptive fields (layout, feature_spec, segmentation, training, producer).
+    With ``evaluate`` (the subjects not trained on, :func:`evaluation_samples`) the graph's figures
+    on them are the manifest's ``evaluation``. Refuses (UserError) when ONNX Runtime and the heads
+    disagree on a held-out sample.
     """
-    from pipeline.bundle.load import head_sessions
+    from pipeline.bundle.load import Bundle
 
     kinds = mf.kinds(heads)
     if not kinds or len(kinds) != len(heads):
         raise UserError(f"a bundle needs an SG or a DG head or both, got {', '.join(heads) or 'none'}")
     model = combine({kind: head_graph(heads[kind]) for kind in kinds})
-    sessions = head_sessions(model, "the new bundle", kinds)  # exactly what the runtime will run
-    parity, reference = {}, {}
     head_info = {kind: _head_info(kind, heads[kind]) for kind in kinds}
+    graph = Bundle(model, {"heads": head_info}, "the new bundle")  # exactly what the runtime will run
+    sessions = graph.sessions
+    parity, reference = {}, {}
+    if evaluate is not None:
+        info = {**info, "evaluation": bundled.manifest_figures(bundled.score(graph, evaluate), evaluate,
+                                                               info.get("training", {}).get("subjects", []))}
     for kind in kinds:
         head, (x, y) = heads[kind], held_out[kind]
         x32 = np.asarray(x, dtype=np.float32)
@@ -214,11 +224,17 @@ def held_out(datasets: Mapping[str, Any], training_subjects: list[str]) -> tuple
     return out, notes
 
 
+def evaluation_samples(datasets: Mapping[str, Any], training_subjects: list[str]) -> Samples:
+    """Per kind and subject the samples of the datasets' subjects the heads were not trained on."""
+    everyone = sorted({s for ds in datasets.values() for s in ds.columns.get("subject", [])})
+    return bundled.by_subject(datasets, [s for s in everyone if s not in training_subjects])
+
+
 def manifest_info(datasets: Mapping[str, Any], record: Mapping[str, Any], calibration: Any | None, calibration_sha256: str | None,
-                  metrics: Mapping[str, float] | None, method: str, notes: list[str]) -> dict[str, Any]:
-    """The manifest's descriptive fields: what the datasets (by kind), the training record,
-    the segmentation calibration and ``hri eval``'s metrics say about the heads, and the live
-    recognizer's length gates fitted to the datasets' blocks (:mod:`pipeline.bundle.gates`)."""
+                  notes: list[str]) -> dict[str, Any]:
+    """The manifest's descriptive fields: what the datasets (by kind), the training record and
+    the segmentation calibration say about the heads, and the live recognizer's length gates
+    fitted to the datasets' blocks (:mod:`pipeline.bundle.gates`)."""
     from pipeline.bundle import gates
 
     first = datasets[mf.kinds(datasets)[0]]
@@ -231,23 +247,15 @@ def manifest_info(datasets: Mapping[str, Any], record: Mapping[str, Any], calibr
         "segmentation": segmentation_info(calibration, calibration_sha256), "gates": gates.fit(datasets, record["subjects"]),
         "training": {"subjects": record["subjects"], "params": record["params"], "datasets": record["datasets"],
                      "dataset_mode": first.meta["mode"], "notes": notes},
-        "evaluation": evaluation_info(metrics, method),
         "producer": producer_versions(),
     }
 
 
-def evaluation_info(metrics: Mapping[str, float] | None, method: str) -> dict[str, float]:
-    """The evaluation figures of this method from ``metrics.json`` (``hri eval``), if any."""
-    if not metrics:
-        return {}
-    return {k: v for k, v in metrics.items()
-            if k.startswith((f"sg.{method}.", f"dg.{method}.", f"composed.{method}.")) or ".mlp_vs_svm." in k}
-
-
 def write(folder: Any, heads: Mapping[str, Head], held_out: Mapping[str, tuple[np.ndarray, np.ndarray]],
-          info: dict[str, Any], version: str | None = None, key: Any = None) -> tuple[Any, dict[str, Any]]:
-    """Build the bundle (signed with ``key`` if given) and write ``folder/hri-<version>.onnx``,
-    never over an existing one.
+          info: dict[str, Any], version: str | None = None, key: Any = None,
+          evaluate: Samples | None = None) -> tuple[Any, dict[str, Any]]:
+    """Build the bundle (signed with ``key`` if given; ``evaluate`` as :func:`build` takes it) and
+    write ``folder/hri-<version>.onnx``, never over an existing one.
 
     Without ``version`` the newest bundle's version is bumped (see :func:`manifest.next_version`).
     """
@@ -262,6 +270,6 @@ def write(folder: Any, heads: Mapping[str, Head], held_out: Mapping[str, tuple[n
                  "feature_spec": info["feature_spec"]}
         version = mf.next_version(folder, draft, read_manifest)
     mf.parse_version(version)
-    data, manifest = build(heads, held_out, info, version, key)
+    data, manifest = build(heads, held_out, info, version, key, evaluate)
     path = write_new(folder / f"hri-{version}.onnx", lambda tmp: tmp.write_bytes(data), "--version")
     return path, manifest

@@ -153,6 +153,18 @@ def _gates(value: Any, where: str) -> None:
         raise Bad(f"{where}.dg_min_s", f"at most dg_max_s ({show(value['dg_max_s'])}), got {show(value['dg_min_s'])}")
 
 
+_FIGURES = record({"accuracy": number(), "wilson": items(number(), 2, 2), "n": integer(0, 2**53), "subjects": items(text())},
+                  {"correct": integer(0, 2**53)})
+_HEADS_EVALUATION = record({"method": text(1000), "heads": mapping(_FIGURES, 2)})
+_OLD_EVALUATION = mapping(number())
+
+
+def _evaluation(value: Any, where: str) -> None:
+    """The heads' own figures (a method and per kind the pooled accuracy), or an older export's
+    flat ``hri eval`` metrics: both are read, so older bundles still load."""
+    (_HEADS_EVALUATION if isinstance(value, dict) and "method" in value else _OLD_EVALUATION)(value, where)
+
+
 _TOP = record(
     {"format": text(), "format_version": integer(0, 2**31), "version": text(32), "heads": anything, "layout": anything,
      "feature_spec": record({"eta": integer(2, MAX_FEATURES)}), "reference": anything, "content_sha256": sha256},
@@ -160,7 +172,7 @@ _TOP = record(
      "parity": mapping(record({"samples": integer(0, 2**53), "max_abs_diff": number(), "argmax_equal": boolean})),
      "training": record({}, {"subjects": items(text()), "datasets": mapping(sha256), "notes": items(text(1000)),
                              "dataset_mode": text(), "params": anything}),
-     "evaluation": mapping(number()), "producer": mapping(text())})
+     "evaluation": _evaluation, "producer": mapping(text())})
 
 
 def _heads(manifest: dict[str, Any], kinds: tuple[str, ...]) -> None:

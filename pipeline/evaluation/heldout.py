@@ -85,6 +85,6 @@ def bundle_without(ws: Workspace, subject: str, recipe: Recipe, folder: Path) ->
         held[kind] = (ds.x[rows], labels(ds)[rows])  # parity on the training samples: the subject stays unseen
     hashes = {kind: sha256_file(datasets.write(ds, folder / f"{kind}.parquet")) for kind, ds in found.items()}
     record = {"subjects": others, "params": vars(recipe.train), "datasets": hashes}
-    info = export.manifest_info(found, record, cal, sha, None, recipe.method, [f"leave-subject-out: made without {subject}"])
-    out, _ = export.write(folder, heads, held, info, "1.0.0")
+    info = export.manifest_info(found, record, cal, sha, [f"leave-subject-out: made without {subject}"])
+    out, _ = export.write(folder, heads, held, info, "1.0.0", evaluate=export.evaluation_samples(found, others))
     return out

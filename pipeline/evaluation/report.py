@@ -6,6 +6,7 @@
      "cells": {head: {method: {subject: metrics.cell(...)}}},        # head: "sg" | "dg"
      "composed": {method: {subject: metrics.composed_accuracy(...)}}, # optional
      "paired": {head: {subject | "unseen": metrics.mcnemar(mlp, svm)}}, # optional
+     "pooled": {head: {method: metrics.cell(...)}},                  # optional: every tested subject's samples
      "notes": [...]}
 
 Means over subjects are unweighted (every subject counts once, as in the paper's table);
@@ -32,7 +33,8 @@ PAPER_TABLE2: dict[str, dict[str, float]] = {
 
 _NAMES = {"mlp": "MLP", "svm": "SVM", "rf": "RF", "dtw": "DTW", "minirocket": "MiniRocket"}
 _MODES = {"table2": "trained on {train}, tested on every subject (the paper's protocol)",
-          "leave-subject-out": "each subject tested by a model trained on the others"}
+          "leave-subject-out": "each subject tested by a model trained on the others",
+          "bundle": "a bundle's own heads, trained on {train}, tested on each subject"}
 
 
 def _train(result: dict[str, Any]) -> list[str]:
@@ -100,14 +102,15 @@ def markdown(result: dict[str, Any]) -> str:
              "Accuracy in %, 95 % Wilson interval in small text.", ""]
     lines += [f"- {note}" for note in result.get("notes", [])] + ([""] if result.get("notes") else [])
 
-    rows = []
+    rows, pooled = [], result.get("pooled", {})
     for head, methods in result["cells"].items():
         for method, cells in methods.items():
             acc = {s: 100 * c["accuracy"] for s, c in cells.items()}
-            rows.append((row_name(head, method), {s: _accuracy(c) for s, c in cells.items()}, _means(acc, train)))
+            shown = {s: _accuracy(c) for s, c in cells.items()} | ({"pooled": _accuracy(pooled[head][method])} if pooled else {})
+            rows.append((row_name(head, method), shown, _means(acc, train)))
             if table2 and rows[-1][0] in PAPER_TABLE2:
                 rows.append(_paper_row(rows[-1][0], subjects, train))
-    lines += _table("Accuracy", subjects, rows)
+    lines += _table("Accuracy", subjects + (["pooled"] if pooled else []), rows)
     if not table2:
         lines += _table("Paper's Table 2 (trained on A+B, for reference)", subjects,
                         [_paper_row(name, subjects, ["A", "B"], name) for name in PAPER_TABLE2])
