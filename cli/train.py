@@ -78,6 +78,8 @@ def eval_cmd(
     seed: int | None = typer.Option(None, "--seed", help="Seed of every model (eval.seed)."),
     methods: str = typer.Option("mlp,svm", "--methods", help="Heads to evaluate besides the baselines, comma-separated: "
                                 "mlp, svm (the paper's), cnn (DG only: a small 1-D convolutional net)."),
+    bundle: Path | None = typer.Option(None, "--bundle", help="Evaluate this bundle's own heads (the deployed file, in ONNX Runtime) "
+                                       "instead of training models: -> artifacts/reports/eval-bundle-<version>.{md,json}."),
 ) -> None:
     """Table 2: SG and DG accuracy per subject for MLP and SVM, with the baselines.
 
@@ -87,9 +89,14 @@ def eval_cmd(
     eval.json, metrics.json and confusion/ (DVC confusion data and PNGs).
 
     Example: hri eval --leave-subject-out
+    Example: hri eval --bundle artifacts/bundles/hri-1.0.0.onnx --subjects C,D
     """
     if ctx.invoked_subcommand is not None:
         return
+    if bundle is not None:
+        from cli.evalbundle import eval_bundle
+
+        return eval_bundle(ctx, bundle, subjects)
     from pipeline.artifacts import composed_samples, dataset_subjects, workspace_datasets
     from pipeline.evaluation import classification
     from pipeline.evaluation.outputs import write_reports
