@@ -94,8 +94,6 @@ def eval_cmd(
     if ctx.invoked_subcommand is not None:
         return
     if bundle is not None:
-        from cli.evalbundle import eval_bundle
-
         return eval_bundle(ctx, bundle, subjects)
     from pipeline.artifacts import composed_samples, dataset_subjects, workspace_datasets
     from pipeline.evaluation import classification
@@ -181,5 +179,40 @@ def eval_stream(
     with progress(transient=True) as bar:
         task = bar.add_task("stream", total=len(checked.recordings))
         text, md = run(checked, lambda what: bar.update(task, description=what, advance=1))
+    echo(text)
+    echo(md)
+
+
+#: ``hri eval``'s options (parameter: flag) that make models of its own, which ``--bundle`` does not.
+TRAINING_OPTIONS = {"train": "--train", "leave_subject_out": "--leave-subject-out", "methods": "--methods",
+                    "baselines": "--baselines", "seed": "--seed"}
+
+
+def eval_bundle(ctx: typer.Context, path: Path, subjects: str | None) -> None:
+    """``hri eval --bundle``: the bundle's own heads on ``subjects`` (default: every subject there
+    are samples of) -> eval-bundle-<version>.{md,json}; one line if ``ctx`` has options that train models."""
+    from pipeline.evaluation import bundled
+    from pipeline.runtime import load_bundle
+
+    given = [flag for name, flag in TRAINING_OPTIONS.items()
+             if getattr(ctx.get_parameter_source(name), "name", None) == "COMMANDLINE"]  # typer's own click: by name
+    if given:
+        raise UserError(f"--bundle evaluates the bundle's own heads, trained already: it does not go with {', '.join(given)}")
+    ws, bundle = workspace(), load_bundle(path)
+    where = bundled.testable(ws, bundle)
+    names = known_subject_list(subjects, "--subjects", None, where.subjects, where.holding) if subjects else where.subjects
+    if not names:
+        raise UserError(f"no subject to evaluate {path} on: no datasets or recordings in {ws.root}")
+    echo(f"bundle {bundle.version} ({path}, sha256 {bundle.manifest['content_sha256'][:16]}…)")
+    trained = [s for s in names if s in bundle.manifest.get("training", {}).get("subjects", [])]
+    if trained:
+        echo(f"hri: warning: {','.join(trained)} trained this bundle's heads: their figures are training figures, not a test", err=True)
+    if where.datasets is not None:
+        samples, source = bundled.samples_of(ws, bundle, where, names)
+    else:  # cut from the recordings: a while
+        with progress(transient=True) as bar:
+            task = bar.add_task("features", total=None)
+            samples, source = bundled.samples_of(ws, bundle, where, names, lambda: bar.advance(task))
+    text, md = bundled.write_reports(bundled.evaluate(bundle, samples, source), ws.artifacts / "reports")
     echo(text)
     echo(md)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -133,6 +134,35 @@ def from_recordings(ws: Any, bundle: Bundle, subjects: Sequence[str], on_progres
     none = mode == "motion" and any(datasets.NONE in labels for labels in bundle.labels.values())
     sg, dg = datasets.build(recs, spec, mode, (lambda _: calibration) if calibration else None, on_progress, none=none)
     return by_subject({kind: ds for kind, ds in (("sg", sg), ("dg", dg)) if kind in bundle.kinds}, subjects)
+
+
+@dataclass(frozen=True)
+class Testable:
+    """Where a bundle's test samples come from in a workspace: its datasets, when built as the
+    bundle's heads expect (``datasets``), else its recordings (``datasets`` None); and whose there are."""
+
+    datasets: dict[str, Any] | None
+    subjects: list[str]
+    holding: str  # where the subjects are, for an unknown subject's error
+
+
+def testable(ws: Any, bundle: Bundle) -> Testable:
+    """The workspace's datasets if they match the bundle (:func:`matching_datasets`), else its recordings."""
+    from pipeline.artifacts import KINDS, dataset_path, dataset_subjects, workspace_datasets
+
+    found = workspace_datasets(ws) if any(dataset_path(ws, k).is_file() for k in KINDS) else {}
+    if matching_datasets(found, bundle.manifest):
+        return Testable(found, dataset_subjects(found), "in the datasets")
+    return Testable(None, ws.subjects(), "under recordings/")
+
+
+def samples_of(ws: Any, bundle: Bundle, where: Testable, subjects: Sequence[str],
+               on_progress: Callable[[], None] | None = None) -> tuple[Samples, str]:
+    """The subjects' samples from ``where`` and a note saying where they come from."""
+    if where.datasets is not None:
+        return by_subject(where.datasets, subjects), "the workspace's datasets (built with the bundle's feature spec, eta' and layout)"
+    return (from_recordings(ws, bundle, subjects, on_progress),
+            "the subjects' recordings, segmented as the bundle's datasets were (its thresholds), feature vectors of its spec")
 
 
 def evaluate(bundle: Bundle, samples: Samples, source: str) -> dict[str, Any]:
