@@ -14,6 +14,7 @@ from pipeline import datasets
 from pipeline.bundle import manifest as mf
 from pipeline.bundle.load import load, read_manifest
 from pipeline.evaluation import bundled
+from pipeline.errors import UserError
 from pipeline.evaluation.metrics import confusion, wilson
 from pipeline.training import labels, select
 
@@ -113,15 +114,30 @@ def test_a_bundle_of_heads_trained_on_every_subject_says_so(ws, tmp_path):
     assert m["evaluation"] == {"method": "not evaluated: every subject in the datasets (A,B,C) trained the heads", "heads": {}}
 
 
-def test_an_older_bundle_with_hri_eval_metrics_still_inspects_verifies_and_loads(ws, tmp_path):
+def _with_evaluation(ws, path, version: int, evaluation) -> None:
+    """The workspace's bundle as format ``version`` with ``evaluation``, re-hashed, at ``path``."""
     model = onnx.load(ws / BUNDLE)
-    old = {**read_manifest(ws / BUNDLE), "evaluation": {"sg.mlp.mean_accuracy": 0.9, "sg.mlp.C.accuracy": 0.8}, mf.HASH_FIELD: ""}
+    old = {**read_manifest(ws / BUNDLE), "format_version": version, "evaluation": evaluation, mf.HASH_FIELD: ""}
     helper.set_model_props(model, {mf.KEY: mf.canonical(old)})
     helper.set_model_props(model, {mf.KEY: mf.canonical({**old, mf.HASH_FIELD: mf.content_hash(model)})})
-    path = tmp_path / "hri-0.9.0.onnx"
     onnx.save(model, path)
+
+
+def test_an_older_bundle_with_hri_eval_metrics_still_inspects_verifies_and_loads(ws, tmp_path):
+    path = tmp_path / "hri-0.9.0.onnx"
+    _with_evaluation(ws, path, 2, {"sg.mlp.mean_accuracy": 0.9, "sg.mlp.C.accuracy": 0.8})
     assert load(path).verify()
     code, out, err = invoke_hri("bundle", "inspect", path, cwd=ws)
     assert code == 0 and "sg.mlp.mean_accuracy 90.0 % (of hri eval's own models, not these heads: an older export)" in out
     assert invoke_hri("bundle", "verify", path, cwd=ws)[0] == 0
     assert bundled.describe({}) == "none"
+
+
+def test_each_format_version_has_its_own_evaluation_shape(ws, tmp_path):
+    """A version 3 manifest with hri eval's flat metrics (or version 2 with the heads' figures) is refused."""
+    flat, figures = {"sg.mlp.mean_accuracy": 0.9}, read_manifest(ws / BUNDLE)["evaluation"]
+    for version, evaluation in ((3, flat), (2, figures)):
+        path = tmp_path / f"v{version}.onnx"
+        _with_evaluation(ws, path, version, evaluation)
+        with pytest.raises(UserError, match="manifest field 'evaluation"):
+            load(path)

@@ -24,7 +24,10 @@ KEY = "hri.manifest"
 SIGNATURE_KEY = "hri.signature"
 FORMAT = "hri-bundle"
 #: 2: reference outputs name their labels, the manifest is schema-checked, signatures.
-FORMAT_VERSION = 2
+#: 3: ``evaluation`` holds the heads' own figures with their method (2: hri eval's flat metrics).
+FORMAT_VERSION = 3
+#: The versions this hri reads: a version 2 bundle differs only in its ``evaluation``.
+READABLE = (2, 3)
 #: Longest manifest read (an export's is tens of KiB).
 MAX_MANIFEST_CHARS = 4 * 2**20
 HASH_FIELD = "content_sha256"
@@ -119,9 +122,9 @@ def read(model: Any, source: str) -> dict[str, Any]:
         raise UserError(f"{source}: the manifest is nested too deeply to be an {FORMAT} manifest") from None
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise UserError(f"{source}: the manifest is not an {FORMAT} manifest")
-    if manifest.get("format_version") != FORMAT_VERSION:
+    if manifest.get("format_version") not in READABLE:
         raise UserError(f"{source}: bundle format version {schema.show(manifest.get('format_version'))} is not supported "
-                        f"(this hri reads version {FORMAT_VERSION}; update hri or re-export the bundle)")
+                        f"(this hri reads versions {', '.join(map(str, READABLE))}; update hri or re-export the bundle)")
     if _recanonical(manifest) != props[0]:  # repeated keys, NaN, other spellings: not what export writes
         raise UserError(f"{source}: the manifest is not in canonical form (sorted keys, no spaces, no repeated keys); "
                         "it was not written by hri export")

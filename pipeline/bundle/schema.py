@@ -155,14 +155,6 @@ def _gates(value: Any, where: str) -> None:
 
 _FIGURES = record({"accuracy": number(), "wilson": items(number(), 2, 2), "n": integer(0, 2**53), "subjects": items(text())},
                   {"correct": integer(0, 2**53)})
-_HEADS_EVALUATION = record({"method": text(1000), "heads": mapping(_FIGURES, 2)})
-_OLD_EVALUATION = mapping(number())
-
-
-def _evaluation(value: Any, where: str) -> None:
-    """The heads' own figures (a method and per kind the pooled accuracy), or an older export's
-    flat ``hri eval`` metrics: both are read, so older bundles still load."""
-    (_HEADS_EVALUATION if isinstance(value, dict) and "method" in value else _OLD_EVALUATION)(value, where)
 
 
 _TOP = record(
@@ -172,7 +164,9 @@ _TOP = record(
      "parity": mapping(record({"samples": integer(0, 2**53), "max_abs_diff": number(), "argmax_equal": boolean})),
      "training": record({}, {"subjects": items(text()), "datasets": mapping(sha256), "notes": items(text(1000)),
                              "dataset_mode": text(), "params": anything}),
-     "evaluation": _evaluation, "producer": mapping(text())})
+     "evaluation": anything, "producer": mapping(text())})
+#: ``evaluation`` by format version: 3 the heads' own figures with their method, 2 hri eval's flat metrics.
+_EVALUATION = {2: mapping(number()), 3: record({"method": text(1000), "heads": mapping(_FIGURES, 2)})}
 
 
 def _heads(manifest: dict[str, Any], kinds: tuple[str, ...]) -> None:
@@ -204,6 +198,8 @@ def check(manifest: dict[str, Any], source: str, kinds: tuple[str, ...]) -> None
 
     try:
         _TOP(manifest, "manifest")
+        if "evaluation" in manifest:
+            _EVALUATION[manifest["format_version"]](manifest["evaluation"], "manifest.evaluation")
         _heads(manifest, kinds)
     except Bad as bad:
         raise UserError(f"{source}: manifest field '{bad.where.removeprefix('manifest.')}': {bad.why}") from None
