@@ -73,6 +73,12 @@ def known_subject_list(option: str | None, flag: str, key: str | None, present: 
     return known_subjects([check_subject(s) for s in (option or "").split(",") if s], present, flag, holding)
 
 
+def say_kept(line: str | None) -> None:
+    """What a command replaced and where the previous run is kept (:meth:`~pipeline.history.Kept.line`), if anything was."""
+    if line:
+        console.print(line, soft_wrap=True)
+
+
 def frame_range(text: str, option: str) -> tuple[int, int]:
     """An option's ``LOW:HIGH`` in whole frames."""
     try:

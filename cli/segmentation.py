@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, echo, frame_range, known_subject_list, params, progress, workspace
+from cli.common import console, echo, frame_range, known_subject_list, params, progress, say_kept, workspace
 from pipeline.errors import UserError
 from pipeline.workspace import check_subject
 
@@ -44,7 +44,8 @@ def calibrate_cmd(
     from pipeline.recording.reader import read_recording
     from pipeline.recording.select import newest_with
     from pipeline.segmentation.session import MotionParams, calibrate, calibrate_by_count
-    from pipeline.segmentation.store import save_calibration
+    from pipeline.history import keeping
+    from pipeline.segmentation.store import calibration_outputs, save_calibration
 
     ws = workspace()
     check_subject(subject)
@@ -72,17 +73,16 @@ def calibrate_cmd(
         cal = calibrate(recs, subject, motion)
     else:
         cal = calibrate_by_count(recs, subject, blocks, motion, frame_range(w_range, "--w-range") if w_range else None)
-    out = save_calibration(ws, cal)
+    with keeping(ws.root, "calibrate", calibration_outputs(ws, subject)) as kept:
+        out = save_calibration(ws, cal, plot)
     what = "calibration error" if blocks is None else f"recordings not cut into {blocks} blocks"
     console.print(f"subject {subject}: {len(cal.features)} features, {what} {100 * cal.error:.1f} % after "
                   f"{motion.generations} generations (best fitness at first {100 * cal.history[0]:.1f} %), w = {cal.params.w}")
     for name, value in zip(cal.features, cal.thresholds):
         console.print(f"  {name:<24} t0 = {value:.4f}")
     if plot:
-        from pipeline.plots.segments import convergence_figure
-        from pipeline.plots import save_figure
-
-        console.print(save_figure(convergence_figure(cal), out.with_suffix(".png")))
+        console.print(out.with_suffix(".png"))
+    say_kept(kept.line())
     echo(out)
 
 
@@ -99,22 +99,25 @@ def segment_cmd(
     """
     from pipeline.recording.reader import read_recording
     from pipeline.segmentation.session import segment
-    from pipeline.segmentation.store import calibration_path, load_calibration, write_segments
+    from pipeline.history import keeping
+    from pipeline.segmentation.store import calibration_path, load_calibration, segments_path, write_segments
 
     ws = workspace()
     paths = recordings or ws.all_recordings()
     if not paths:
         raise UserError(f"no recordings under {ws.recordings}")
     fixed = load_calibration(calibration) if calibration else None
-    with progress() as bar:
+    with progress() as bar, keeping(ws.root, "segment") as kept:
         task = bar.add_task("segment", total=len(paths))
         for path in paths:
             rec = read_recording(path)
             cal = fixed or load_calibration(calibration_path(ws, rec.subject))
             table, blocks = segment(rec, cal)
+            kept.add(segments_path(ws, rec))
             out = write_segments(ws, rec, table, blocks)
             bar.console.print(f"{path}: {int(blocks.dynamic.sum())} dynamic, {int((~blocks.dynamic).sum())} static blocks -> {out}")
             bar.advance(task)
+    say_kept(kept.line())
 
 
 def eval_segmentation(
@@ -134,7 +137,8 @@ def eval_segmentation(
     Example: hri eval segmentation --subjects A,B,C,D,E,F,G --experts A,B
     """
     from pipeline.recording.select import newest_with
-    from pipeline.segmentation.evaluation import steps, table1, write_reports
+    from pipeline.history import keeping
+    from pipeline.segmentation.evaluation import report_outputs, steps, table1, write_reports
     from pipeline.segmentation.session import MotionParams
 
     ws, p = workspace(), params()
@@ -150,6 +154,9 @@ def eval_segmentation(
         result = table1(sessions, experts_list, motion, tolerance=p.pick(tolerance, "segmentation.tolerance"),
                         on_progress=lambda: bar.advance(task))
     result["recordings"] = {s: str(r.path) for s, r in sessions.items()}
-    text, md = write_reports(result, ws.artifacts / "reports")
+    folder = ws.artifacts / "reports"
+    with keeping(ws.root, "eval-segmentation", report_outputs(folder)) as kept:
+        text, md = write_reports(result, folder)
     echo(text)
+    say_kept(kept.line())
     echo(md)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, echo, known_subject_list, params, progress, workspace
+from cli.common import console, echo, known_subject_list, params, progress, say_kept, workspace
 from pipeline.errors import UserError
 
 
@@ -36,6 +36,7 @@ def train_cmd(
     """
     from pipeline.artifacts import dataset_path, dataset_subjects, workspace_datasets
     from pipeline.fileio import sha256_file
+    from pipeline.history import keeping
     from pipeline.models import store
     from pipeline.training import METHODS, STORABLE, fit_head, labels, select
 
@@ -62,10 +63,12 @@ def train_cmd(
     record = {"subjects": names, "params": vars(params_), "feature_spec": first.meta.get("spec"),
               "eta": found["dg"].meta["eta"] if "dg" in found else None,
               "datasets": {k: sha256_file(dataset_path(ws, k)) for k in found}}
-    out = store.save(heads, folder, record)
+    with keeping(ws.root, "train", [folder]) as kept:
+        out = store.save(heads, folder, record)
     for h in heads:
         extra = f", {h.model.n_iter_} iterations" if h.method == "mlp" else ""
         console.print(f"{h.kind.upper()} {h.method}: {len(h.classes)} classes in {h.fit_seconds:.2f} s{extra}")
+    say_kept(kept.line("trained", store.trained_on(kept.previous(folder))))
     echo(out)
 
 
@@ -92,7 +95,8 @@ def eval_cmd(
         return
     from pipeline.artifacts import composed_samples, dataset_subjects, workspace_datasets
     from pipeline.evaluation import classification
-    from pipeline.evaluation.outputs import write_reports
+    from pipeline.evaluation.outputs import report_outputs, write_reports
+    from pipeline.history import keeping
     from pipeline.training import STORABLE
 
     ws = workspace()
@@ -116,8 +120,11 @@ def eval_cmd(
         else:
             result = classification.table2(found, train_subjects, tested, params=params_, baselines=baselines,
                                            composed=composed, on_progress=tick, methods=chosen)
-    text, md = write_reports(result, ws.artifacts / "reports", leave_subject_out)
+    folder = ws.artifacts / "reports"
+    with keeping(ws.root, "eval", report_outputs(folder, leave_subject_out)) as kept:
+        text, md = write_reports(result, folder, leave_subject_out)
     echo(text)
+    say_kept(kept.line())
     echo(md)
 
 
@@ -156,6 +163,8 @@ def eval_stream(
     Example: hri eval stream --leave-subject-out
     """
     from pipeline.evaluation.heldout import Recipe
+    from pipeline.evaluation.outputs import stream_outputs
+    from pipeline.history import keeping
     from pipeline.evaluation.streamrun import StreamRun, StreamSetup, plan, run
     from pipeline.runtime.recognizer import RecognizerConfig
     from pipeline.runtime.tasks import load_mapping
@@ -170,9 +179,11 @@ def eval_stream(
     if model is not None and model not in STORABLE:
         raise UserError(f"--model must be one of {', '.join(STORABLE)}, got {model!r}")
     recipe = Recipe(p.pick(model, "export.model"), train_params(None, seed), p.get("dataset.calibration")) if leave_subject_out else None
-    checked = plan(workspace(), StreamRun(tuple(recordings or ()), bundle, setup, recipe, timelines))
-    with progress(transient=True) as bar:
+    ws = workspace()
+    checked = plan(ws, StreamRun(tuple(recordings or ()), bundle, setup, recipe, timelines))
+    with progress(transient=True) as bar, keeping(ws.root, "eval-stream", stream_outputs(ws.artifacts / "reports", leave_subject_out)) as kept:
         task = bar.add_task("stream", total=len(checked.recordings))
         text, md = run(checked, lambda what: bar.update(task, description=what, advance=1))
     echo(text)
+    say_kept(kept.line())
     echo(md)

@@ -45,6 +45,16 @@ def save(heads: list[Head], folder: str | Path, record: dict[str, Any]) -> Path:
     return write_json(folder / TRAINING, {**record, "heads": entries})
 
 
+def trained_on(folder: str | Path) -> str:
+    """``on A,B``: the subjects of the models in ``folder``, as a run's record says; empty if it says nothing."""
+    path = Path(folder) / TRAINING
+    try:
+        subjects = jsonfiles.parse(path.read_bytes(), str(path))["subjects"]
+    except (OSError, UserError, KeyError, TypeError):
+        return ""
+    return f"on {','.join(map(str, subjects))}" if isinstance(subjects, list) else ""
+
+
 def load(folder: str | Path) -> tuple[dict[tuple[str, str], Head], dict[str, Any]]:
     """Every head in ``folder`` by (kind, method), and the training record."""
     folder = Path(folder)

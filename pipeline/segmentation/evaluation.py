@@ -143,18 +143,24 @@ def sweep_figure(result: dict[str, Any]):
     return fig
 
 
+def report_outputs(folder: Path) -> list[Path]:
+    """What ``write_reports`` writes under ``folder``, in its order."""
+    return [folder / f"segmentation{end}" for end in (".md", ".json", "-metrics.json", "-sweep.json", "-sweep.png")]
+
+
 def write_reports(result: dict[str, Any], folder: Path) -> tuple[str, Path]:
     """``segmentation.{md,json}``, flat ``segmentation-metrics.json`` (DVC metrics) and the sweep
     as ``segmentation-sweep.{json,png}`` under ``folder``; the Markdown's text and path."""
     from pipeline.plots import save_figure
 
+    md_path, json_path, metrics_path, sweep_path, png_path = report_outputs(folder)
     text = markdown(result)
-    md = write_atomic(folder / "segmentation.md", lambda tmp: tmp.write_text(text))
-    write_json(folder / "segmentation.json", result)
-    write_json(folder / "segmentation-metrics.json", {
+    md = write_atomic(md_path, lambda tmp: tmp.write_text(text))
+    write_json(json_path, result)
+    write_json(metrics_path, {
         f"{mode}.{method}.{subject}": cell["error"]
         for mode, methods in result["modes"].items() for method, cells in methods.items() for subject, cell in cells.items()
     } | {f"sweep.w{w}": s["mean"] for w, s in result["sweep"].items()} | {"best_w": int(result["best_w"])})
-    write_json(folder / "segmentation-sweep.json", [{"w": int(w), "error": s["mean"]} for w, s in result["sweep"].items()])
-    save_figure(sweep_figure(result), folder / "segmentation-sweep.png")
+    write_json(sweep_path, [{"w": int(w), "error": s["mean"]} for w, s in result["sweep"].items()])
+    save_figure(sweep_figure(result), png_path)
     return text, md

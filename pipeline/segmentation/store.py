@@ -34,18 +34,36 @@ def load_calibration(path: Path) -> Calibration:
     return Calibration.from_json(data, str(path))
 
 
-def save_calibration(ws: Workspace, cal: Calibration) -> Path:
-    """Write the calibration of ``cal.subject`` and its convergence (best fitness per generation)."""
-    out = write_json(calibration_path(ws, cal.subject), cal.to_json())
-    write_json(out.with_suffix(".convergence.json"), [{"generation": i, "error": e} for i, e in enumerate(cal.history)])
+def calibration_outputs(ws: Workspace, subject: str) -> list[Path]:
+    """What ``save_calibration`` writes for ``subject``: the calibration, its convergence and its plot."""
+    path = calibration_path(ws, subject)
+    return [path, path.with_suffix(".convergence.json"), path.with_suffix(".png")]
+
+
+def save_calibration(ws: Workspace, cal: Calibration, plot: bool = False) -> Path:
+    """Write the calibration of ``cal.subject`` and its convergence (best fitness per generation),
+    with ``plot`` also as a PNG curve beside it."""
+    out, convergence, png = calibration_outputs(ws, cal.subject)
+    write_json(out, cal.to_json())
+    write_json(convergence, [{"generation": i, "error": e} for i, e in enumerate(cal.history)])
+    if plot:
+        from pipeline.plots import save_figure
+        from pipeline.plots.segments import convergence_figure
+
+        save_figure(convergence_figure(cal), png)
     return out
+
+
+def segments_path(ws: Workspace, rec: Recording) -> Path:
+    """Where ``write_segments`` puts the recording's block table."""
+    return ws.artifacts / "segments" / rec.subject / f"{rec.path.stem}.parquet"
 
 
 def write_segments(ws: Workspace, rec: Recording, table: FeatureTable, blocks: Blocks) -> Path:
     """The recording's block table as ``artifacts/segments/<subject>/<recording>.parquet``."""
     import pandas as pd
 
-    out = ws.artifacts / "segments" / rec.subject / f"{rec.path.stem}.parquet"
+    out = segments_path(ws, rec)
     frame = pd.DataFrame(block_table(rec, table, blocks))
     write_atomic(out, lambda tmp: frame.to_parquet(tmp, index=False))
     return out
