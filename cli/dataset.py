@@ -7,9 +7,8 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.common import console, known_subject_list, params, progress, whole_or_auto, workspace
+from cli.common import console, known_subject_list, params, progress, say_kept, whole_or_auto, workspace
 from pipeline.errors import UserError
-from pipeline.workspace import Workspace
 
 app = typer.Typer(help="Build and inspect the classifier datasets.", no_args_is_help=True)
 
@@ -41,8 +40,9 @@ def build_cmd(
     Example: hri dataset build --subjects S01,S02 --segmentation order --order G1,G2,G3,G4,G5,G6,G7,G8,G9 --dg channels --calibration artifacts/calibration/eaai.json
     """
     from pipeline import datasets
-    from pipeline.artifacts import build_calibrations, dataset_path
+    from pipeline.artifacts import KINDS, build_calibrations, dataset_path
     from pipeline.features.spec import FeatureSpec
+    from pipeline.history import keeping
     from pipeline.recording.select import gesture_recordings
 
     ws, p = workspace(), params()
@@ -60,25 +60,24 @@ def build_cmd(
     with progress(transient=True) as bar:
         task = bar.add_task("features", total=len(recs))
         sg_ds, dg_ds = datasets.build(recs, spec, segmentation, calibration_of, lambda: bar.advance(task), labels, none)
-    for ds in (sg_ds, dg_ds) if segmentation != "order" else (dg_ds,):
-        path = datasets.write(ds, dataset_path(ws, ds.kind))
-        rejects = ds.columns.get("label", []).count(datasets.NONE)
-        console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features -> {path}"
-                      + (f" ({rejects} of them {datasets.NONE}: blocks of work and transitions)" if rejects else ""))
+    if not len(sg_ds.x) and not len(dg_ds.x):
+        raise UserError("the recordings gave no samples of either kind; nothing written")
+    with keeping(ws.root, "dataset-build", [dataset_path(ws, k) for k in KINDS]) as kept:
+        for ds in (sg_ds, dg_ds):
+            if not len(ds.x):
+                steps = any(a.kind == ds.kind for r in recs for a in r.annotations)
+                why = ("--segmentation order labels dynamic blocks only" if segmentation == "order"
+                       else f"no {ds.kind.upper()} step gave a block" if steps else f"the recordings have no {ds.kind.upper()} steps")
+                console.print(f"{ds.kind}: no samples ({why}); not written")
+                continue
+            path = datasets.write(ds, dataset_path(ws, ds.kind))
+            rejects = ds.columns.get("label", []).count(datasets.NONE)
+            console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features -> {path}"
+                          + (f" ({rejects} of them {datasets.NONE}: blocks of work and transitions)" if rejects else ""))
     if segmentation == "order":
         used = len(set(dg_ds.columns["recording"]))
         console.print(f"{used} of {len(recs)} recordings were cut into exactly {len(labels)} dynamic blocks and give samples")
-        _warn_other(ws, "sg")
-
-
-def _warn_other(ws: Workspace, kind: str) -> None:
-    """Say so when an earlier dataset of the other kind is left beside the one just written."""
-    from pipeline.artifacts import dataset_path
-
-    stale = dataset_path(ws, kind)
-    if stale.is_file():
-        console.print(f"note: {stale} is from an earlier build; hri train, eval and export use it too "
-                      "(remove it to work on this dataset alone)")
+    say_kept(kept.line())
 
 
 @app.command("import")
@@ -95,7 +94,8 @@ def import_cmd(
     Example: hri dataset import ../shared/datasets/uc2017-static/dataset/SG24_dataset.h5 --variant glove
     """
     from pipeline import datasets, uc2017
-    from pipeline.artifacts import dataset_path
+    from pipeline.artifacts import KINDS, dataset_path
+    from pipeline.history import keeping
 
     if format != "uc2017":
         raise UserError(f"unknown dataset format {format!r} (known: uc2017)")
@@ -103,9 +103,10 @@ def import_cmd(
         raise UserError(f"--variant must be one of {', '.join(uc2017.VARIANTS)}, got {variant!r}")
     ws = workspace()
     ds = uc2017.features(uc2017.read_uc2017(path), variant)
-    out = datasets.write(ds, dataset_path(ws, ds.kind))
+    with keeping(ws.root, "dataset-import", [dataset_path(ws, k) for k in KINDS]) as kept:
+        out = datasets.write(ds, dataset_path(ws, ds.kind))
     console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features of {len(set(ds.columns['subject']))} subjects -> {out}")
-    _warn_other(ws, "dg")
+    say_kept(kept.line())
 
 
 @app.command("info")

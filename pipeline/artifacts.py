@@ -26,8 +26,10 @@ def dataset_path(ws: Workspace, kind: str) -> Path:
 
 
 def workspace_datasets(ws: Workspace) -> dict[str, datasets.Dataset]:
-    """The workspace's datasets by kind: sg and dg, or the one there is (imported or order-labelled data)."""
-    found = {kind: datasets.load(dataset_path(ws, kind)) for kind in KINDS if dataset_path(ws, kind).is_file()}
+    """The workspace's datasets by kind: sg and dg, or the one there is (imported or order-labelled data).
+    A dataset without samples (an older build wrote those) counts as none."""
+    loaded = {kind: datasets.load(dataset_path(ws, kind)) for kind in KINDS if dataset_path(ws, kind).is_file()}
+    found = {kind: ds for kind, ds in loaded.items() if len(ds.x)}
     if not found:
         raise UserError(f"no datasets in {ws.artifacts / 'datasets'} (run hri dataset build or hri dataset import)")
     return found

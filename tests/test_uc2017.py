@@ -156,9 +156,12 @@ def test_import_then_leave_one_user_out_through_the_cli(tmp_path):
     assert code != 0 and "imported as feature vectors" in err and "Traceback" not in err
 
 
-def test_import_says_when_an_earlier_dataset_of_the_other_kind_stays(tmp_path):
+def test_import_moves_an_earlier_dataset_of_the_other_kind_aside(tmp_path):
     (tmp_path / "artifacts" / "datasets").mkdir(parents=True)
     (tmp_path / "artifacts" / "datasets" / "dg.parquet").write_bytes(b"from an earlier build")
     code, out, err = invoke_hri("--workspace", tmp_path, "dataset", "import", _write(tmp_path / "sg.h5"), cwd=tmp_path)
     assert code == 0, err
-    assert "dg.parquet is from an earlier build" in " ".join(out.split())
+    assert "moved artifacts/datasets/dg.parquet aside, not made by this run" in " ".join(out.split())
+    assert not (tmp_path / "artifacts" / "datasets" / "dg.parquet").exists()
+    [kept] = (tmp_path / "artifacts" / "previous").glob("*-dataset-import/datasets/dg.parquet")
+    assert kept.read_bytes() == b"from an earlier build"
