@@ -203,6 +203,7 @@ def eval_bundle(ctx: typer.Context, path: Path, subjects: str | None) -> None:
     """``hri eval --bundle``: the bundle's own heads on ``subjects`` (default: every subject there
     are samples of) -> eval-bundle-<version>.{md,json}; one line if ``ctx`` has options that train models."""
     from pipeline.evaluation import bundled
+    from pipeline.history import keeping
     from pipeline.runtime import load_bundle
 
     given = [flag for name, flag in TRAINING_OPTIONS.items()
@@ -224,6 +225,9 @@ def eval_bundle(ctx: typer.Context, path: Path, subjects: str | None) -> None:
         with progress(transient=True) as bar:
             task = bar.add_task("features", total=None)
             samples, source = bundled.samples_of(ws, bundle, where, names, lambda: bar.advance(task))
-    text, md = bundled.write_reports(bundled.evaluate(bundle, samples, source), ws.artifacts / "reports")
+    folder = ws.artifacts / "reports"
+    with keeping(ws.root, "eval-bundle", bundled.report_outputs(folder, bundle.version)) as kept:
+        text, md = bundled.write_reports(bundled.evaluate(bundle, samples, source), folder)
+    say_kept(kept.line())
     echo(text)
     echo(md)

@@ -141,3 +141,13 @@ def test_each_format_version_has_its_own_evaluation_shape(ws, tmp_path):
         _with_evaluation(ws, path, version, evaluation)
         with pytest.raises(UserError, match="manifest field 'evaluation"):
             load(path)
+
+
+def test_a_second_evaluation_of_the_same_bundle_keeps_the_first_report(ws, tmp_path):
+    root = tmp_path / "ws"
+    shutil.copytree(ws, root, ignore=shutil.ignore_patterns("previous", "eval-bundle-*"))  # none of the module's earlier runs
+    _eval(root, "--subjects", "C")
+    first = (root / "artifacts/reports/eval-bundle-1.0.0.json").read_bytes()
+    _, out, _ = _eval(root, "--subjects", "C,A")
+    kept = list((root / "artifacts/previous").glob("*-eval-bundle/reports/eval-bundle-1.0.0.json"))
+    assert len(kept) == 1 and kept[0].read_bytes() == first and "the previous run is in artifacts/previous/" in out

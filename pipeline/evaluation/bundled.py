@@ -182,13 +182,22 @@ def evaluate(bundle: Bundle, samples: Samples, source: str) -> dict[str, Any]:
             **score(bundle, samples), "notes": notes}
 
 
+def report_name(version: str) -> str:
+    return f"eval-bundle-{version}"
+
+
+def report_outputs(folder: Path, version: str) -> list[Path]:
+    """What a run of :func:`write_reports` for bundle ``version`` replaces."""
+    return [folder / f"{report_name(version)}{suffix}" for suffix in (".md", ".json")]
+
+
 def write_reports(result: dict[str, Any], folder: Path) -> tuple[str, Path]:
     """``eval-bundle-<version>.md`` and ``.json`` under ``folder``; the Markdown text and its path."""
     from pipeline.evaluation import report
     from pipeline.fileio import write_atomic, write_json
 
-    name = f"eval-bundle-{result['bundle']['version']}"
     text = report.markdown(result)
+    name = report_name(result["bundle"]["version"])
     md = write_atomic(folder / f"{name}.md", lambda tmp: tmp.write_text(text))
     write_json(folder / f"{name}.json", result)
     return text, md
