@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import json
-import re
+from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 import typer
@@ -11,7 +12,6 @@ from rich.table import Table
 
 from cli.common import console, echo, progress, workspace
 from pipeline.errors import UserError
-from pipeline.workspace import check_subject
 
 app = typer.Typer(help="List, inspect, import, export and recover recordings.", no_args_is_help=True)
 
@@ -82,75 +82,88 @@ def import_(
                                       "or a device's own CSV that the layout's table section describes. Several: one recording each."),
     layout: str = typer.Option(..., "--layout", "-l", help="Layout YAML path or built-in name (technaid-5)."),
     subject: str = typer.Option(..., "--subject", "-s", help="Subject id (letters, digits, '_' and '-'), or a template filled "
-                                "from --match, e.g. 'S{s:0>2}'."),
+                                "from the table's name, e.g. 'S{s:0>2}' (fields as for --annotations)."),
     match: str | None = typer.Option(None, "--match", help="Regular expression searched in each table's file name; its named "
-                                     "groups fill the --subject template, e.g. 'subject(?P<s>\\d+)_'."),
-    annotations: Path | None = typer.Option(None, "--annotations", "-a", help="Table start,stop,label[,kind,repetition] in seconds (one table only)."),
+                                     "groups are template fields, e.g. 'subject(?P<s>\\d+)_' gives {s}."),
+    annotations: str | None = typer.Option(None, "--annotations", "-a", help="Table start,stop,label[,kind,repetition] in seconds. "
+                                           "A plain path is for one table; with several, a template pairs each table with its own: "
+                                           "{stem} (the table's file name without suffix), {name} (its file name) and --match's "
+                                           "groups, e.g. 'labels/{stem}.csv'. Every pair is checked first: if a table's file is "
+                                           "missing, nothing is imported."),
     out: Path | None = typer.Option(None, "--out", "-o", help="New recording (one table only; default: recordings/<subject>/<time>.mcap)."),
 ) -> None:
     """Import tables recorded by another system into hri recordings.
 
-    Prints one line per data finding first (NaN/Inf, saturated, frozen, out-of-order,
+    One table: prints one line per data finding first (NaN/Inf, saturated, frozen, out-of-order,
     duplicate, gap, missing site: pipeline/recording/quality.py) with its rows and times.
-    Several tables become recordings/<subject>/<table name>.mcap each; a table whose
-    recording exists is skipped (recordings are never overwritten), so a batch can be rerun.
+    Several tables, all in one process, become recordings/<subject>/<table name>.mcap each: one
+    line per table counts its findings by kind, a last line totals them (import a table alone to
+    list them). A table whose recording exists is skipped (recordings are never overwritten), so
+    a batch can be rerun. Subjects, annotations and recording names of all tables are checked
+    before anything is written.
 
     Example: hri recordings import wrist.csv --layout my-wrist.yaml --subject S01 --annotations labels.csv
     Example: hri recordings import ../shared/datasets/eaai-inertial-gestures/*.csv --layout layouts/eaai.yaml --match 'subject(?P<s>\\d+)_' --subject 'S{s:0>2}'
+    Example: hri recordings import raw/*.csv --layout my-wrist.yaml --match '^(?P<s>S\\d+)_' --subject '{s}' --annotations 'labels/{stem}.csv'
     """
     from pipeline.layout import load_layout
-
-    lay = load_layout(layout)
-    if len(data) > 1 and (out or annotations):
-        raise UserError("--out and --annotations take one table; several tables are named after themselves")
-    pattern = _pattern(match)
-    ws = workspace()
-    if len(data) == 1:
-        who = check_subject(_subject(subject, pattern, data[0]))
-        _import_one(data[0], lay, who, annotations, out or ws.new_recording(who), console)
-        return
-    done = skipped = 0
-    with progress(transient=True) as bar:
-        task = bar.add_task("import", total=len(data))
-        for table_path in data:
-            who = check_subject(_subject(subject, pattern, table_path))
-            target = ws.subject_folder(who) / f"{table_path.stem}.mcap"
-            if target.exists():
-                skipped += 1
-            else:
-                _import_one(table_path, lay, who, None, target, bar.console)
-                done += 1
-            bar.advance(task)
-    console.print(f"imported {done} tables into {ws.recordings}" + (f"; {skipped} were imported before (skipped)" if skipped else ""))
-
-
-def _pattern(match: str | None) -> re.Pattern | None:
-    try:
-        return re.compile(match) if match else None
-    except re.error as exc:
-        raise UserError(f"--match: not a regular expression ({exc})") from None
-
-
-def _subject(template: str, pattern: re.Pattern | None, path: Path) -> str:
-    """The subject id for one table: the template, filled from the named groups of ``pattern`` in its name."""
-    if pattern is None:
-        return template
-    found = pattern.search(path.name)
-    if found is None:
-        raise UserError(f"{path.name}: --match {pattern.pattern!r} does not match the file name")
-    try:
-        return template.format(**found.groupdict())
-    except (KeyError, IndexError, ValueError) as exc:
-        raise UserError(f"--subject {template!r}: cannot fill it from --match's groups {sorted(found.groupdict())} ({exc})") from None
-
-
-def _import_one(data: Path, lay, subject: str, annotations: Path | None, target: Path, out) -> None:
+    from pipeline.recording.batch import plan
     from pipeline.recording.importer import import_recording
 
-    frames, notes = import_recording(data, lay, subject, target, annotations, lambda line: out.print(
-        f"warning: {data.name}: {line}", markup=False, highlight=False, soft_wrap=True))
-    out.print(f"imported {frames} frames x {len(lay.sites)} sites, {notes} annotations")
-    echo(target)
+    lay = load_layout(layout)
+    ws = workspace()
+    batch = plan(data, ws, subject, match, annotations, out)
+    if len(data) == 1:
+        one = batch.todo[0]
+        frames, notes = import_recording(one.table, lay, one.subject, one.target, one.annotations, _listed(one.table, console))
+        console.print(f"imported {frames} frames x {len(lay.sites)} sites, {notes} annotations")
+        echo(one.target)
+        return
+    found: list[Counter[str]] = []
+    frames = notes = 0
+    with progress(transient=True) as bar:
+        task = bar.add_task("import", total=len(batch.todo))
+        for item in batch.todo:
+            bar.update(task, description=item.table.name)
+            n, k = import_recording(item.table, lay, item.subject, item.target, item.annotations, _counted(item.table, bar.console, found))
+            frames, notes = frames + n, notes + k
+            echo(item.target)
+            bar.advance(task)
+    console.print(_batch_line(len(batch.todo), frames, notes, len(batch.skipped), found, ws.recordings), soft_wrap=True)
+
+
+def _listed(table: Path, out) -> Callable[[list], None]:
+    """One warning line per finding (``quality.report``): what one table's import prints."""
+    from pipeline.recording.quality import report
+
+    def tell(findings: list) -> None:
+        for line in report(findings):
+            out.print(f"warning: {table.name}: {line}", markup=False, highlight=False, soft_wrap=True)
+    return tell
+
+
+def _counted(table: Path, out, found: list[Counter[str]]) -> Callable[[list], None]:
+    """One warning line of counts by kind for a table with findings, the counts kept in ``found``."""
+    from pipeline.recording.quality import counts, summary
+
+    def tell(findings: list) -> None:
+        found.append(counts(findings))
+        if found[-1]:
+            out.print(f"warning: {table.name}: {summary(found[-1])}", markup=False, highlight=False, soft_wrap=True)
+    return tell
+
+
+def _batch_line(done: int, frames: int, notes: int, skipped: int, found: list[Counter[str]], where: Path) -> str:
+    """The batch's last line: what was imported and skipped, and its findings in total."""
+    from pipeline.recording.quality import summary
+
+    line = f"imported {done} tables" + (f" ({frames} frames, {notes} annotations)" if done else "") + f" into {where}"
+    if skipped:
+        line += f"; {skipped} were imported before (skipped)"
+    flagged = [c for c in found if c]
+    if flagged:
+        line += f"; findings in {len(flagged)} of them: {summary(sum(flagged, Counter()))} (import one alone to list their rows)"
+    return line
 
 
 @app.command("export")

@@ -12,17 +12,17 @@ from pipeline.recording.writer import RecordingWriter
 
 
 def import_recording(data: Path, layout: Layout, subject: str, target: Path, annotations: Path | None = None,
-                     on_warning: Callable[[str], None] = lambda line: None) -> tuple[int, int]:
+                     on_findings: Callable[[list[quality.Finding]], None] = lambda found: None) -> tuple[int, int]:
     """Write ``target`` from the table ``data``; (frames, annotations) written.
 
-    Each data finding goes to ``on_warning`` first (``quality.report`` lines), so they are
-    told even when the import then refuses the table. The recording is written under a
+    The table's data findings (``quality.check_table``) go to ``on_findings`` first, so they
+    are told even when the import then refuses the table; the caller words them (one line
+    each for one table, counts for a batch). The recording is written under a
     temporary name and linked into place whole: a failed import leaves no file, so a rerun of
     a batch (which skips the tables whose recording exists) tries it again.
     """
     table = tables.read_table(data, layout)
-    for line in quality.report(quality.check_table(*table, layout)):
-        on_warning(line)
+    on_findings(quality.check_table(*table, layout))
     batch = tables.import_table(data, layout, table)
     stamps = batch.imu[0].stamp_ns
     ann = tables.import_annotations(annotations, int(stamps[0]), int(stamps[-1])) if annotations else ()

@@ -1,7 +1,7 @@
 """What is wrong with the data of a table to import: each finding names its kind, channel, rows and times.
 
-``hri recordings import`` prints :func:`check_table`'s findings, one line each, before it
-imports; the import still refuses what a recording cannot hold (NaN, Inf or text cells,
+``hri recordings import`` prints :func:`check_table`'s findings before it imports: one line
+each for one table (:func:`report`), one line of counts per table for several (:func:`summary`); the import still refuses what a recording cannot hold (NaN, Inf or text cells,
 duplicate or backward times, missing columns: tables.py), so those findings come with its
 one-line error, the others (saturated, frozen, gaps) with an imported recording. Rules, with
 the layout's rate and period = 1 / rate:
@@ -28,6 +28,8 @@ errors do: file lines for CSV (the header is line 1), rows from 0 for Parquet.
 from __future__ import annotations
 
 import math
+from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -47,6 +49,17 @@ GAP_PERIODS = 3.0
 KINDS = ("converted", "missing-site", "missing-channel", "text", "nan", "inf", "saturated", "frozen",
          "out-of-order", "duplicate", "gap")
 _MAX_LISTED = 5  # lines per kind in a report
+#: How a summary counts each kind: (singular, plural, whether it counts rows rather than findings).
+#: Cells and times count rows (a finding is a run of them); the others count findings.
+_NOUNS = {"converted": ("converted column", "converted columns", False),
+          "missing-site": ("missing site", "missing sites", False),
+          "missing-channel": ("missing channel", "missing channels", False),
+          "text": ("text cell", "text cells", True), "nan": ("NaN cell", "NaN cells", True),
+          "inf": ("Inf cell", "Inf cells", True),
+          "saturated": ("saturated stretch", "saturated stretches", False),
+          "frozen": ("frozen stretch", "frozen stretches", False),
+          "out-of-order": ("time out of order", "times out of order", True),
+          "duplicate": ("duplicate time", "duplicate times", True), "gap": ("gap", "gaps", False)}
 
 
 @dataclass(frozen=True)
@@ -185,3 +198,14 @@ def report(findings: list[Finding]) -> list[str]:
         if len(of_kind) > _MAX_LISTED:
             lines.append(f"{kind}: and {len(of_kind) - _MAX_LISTED} more")
     return lines
+
+
+def counts(findings: list[Finding]) -> Counter[str]:
+    """How many of each kind: rows for cells and times, findings for the others (see ``_NOUNS``)."""
+    return Counter({kind: n for kind in KINDS
+                    if (n := sum(f.rows if _NOUNS[kind][2] else 1 for f in findings if f.kind == kind))})
+
+
+def summary(counted: Mapping[str, int]) -> str:
+    """``counts`` in words, in ``KINDS`` order: "2 gaps, 1 frozen stretch"; "" for none."""
+    return ", ".join(f"{counted[k]} {_NOUNS[k][counted[k] != 1]}" for k in KINDS if counted.get(k))

@@ -325,7 +325,7 @@ def test_a_timedelta_time_column_is_read_as_seconds_and_said(tmp_path):
     """80 ms is 0.08 s (it was read as 80 s); the import report says the column was converted."""
     path = parquet(tmp_path / "t.parquet", pd.to_timedelta(np.arange(50) * 20, unit="ms").astype("timedelta64[ms]"))
     said: list[str] = []
-    import_recording(path, TABLE_LAYOUT, "S1", tmp_path / "out.mcap", on_warning=said.append)
+    import_recording(path, TABLE_LAYOUT, "S1", tmp_path / "out.mcap", on_findings=lambda found: said.extend(map(str, found)))
     stamps = read_recording(tmp_path / "out.mcap").imu["wrist"].stamp_ns
     assert np.array_equal(np.diff(stamps), np.full(49, 20_000_000)) and stamps[4] == 80_000_000
     assert said == ["converted time: durations (timedelta64[ms]) read as seconds"], said
