@@ -156,6 +156,13 @@ def test_one_table_still_lists_each_finding_with_its_rows(work: Path) -> None:
     assert made.parent == work / "recordings" / "P01" and [a.label for a in read_recording(made).annotations] == ["D1", "D2"]
 
 
+def test_one_table_with_a_missing_annotations_file_is_one_line(work: Path) -> None:
+    code, out, err = invoke_hri("--workspace", work, "recordings", "import", work / "raw" / "person1_take1.csv", "--layout",
+                                work / "device.yaml", "--subject", "P01", "--annotations", "labels/nope.csv", cwd=work)
+    assert code == 1 and out == "" and err.strip() == "hri: error: --annotations labels/nope.csv: no such file"
+    assert not (work / "recordings").exists()
+
+
 FINDINGS = st.lists(st.builds(lambda kind, row, rows: quality.Finding(kind, "time", row, 0.0, row + rows - 1, 0.0),
                               st.sampled_from(quality.KINDS), st.integers(0, 99), st.integers(1, 5)), max_size=12)
 

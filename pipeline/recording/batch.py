@@ -74,7 +74,7 @@ def plan(tables: list[Path], ws: Workspace, subject: str, match: str | None = No
     """Each table's subject, recording and annotations file, or one line for the first problem.
 
     One table becomes ``out`` or a new ``recordings/<subject>/<time>.mcap``; several become
-    ``recordings/<subject>/<table stem>.mcap`` each and need an ``--annotations`` template. Refused
+    ``recordings/<subject>/<table stem>.mcap`` each, their annotations named by a template. Refused
     before any write: ``--out`` or a plain ``--annotations`` with several tables, a name that
     ``--match`` misses, a template that cannot be filled, a bad subject id, two tables that would
     become one recording, and any table to import whose annotations file is missing.
@@ -102,6 +102,8 @@ def plan(tables: list[Path], ws: Workspace, subject: str, match: str | None = No
         ann = Path(fill(annotations, "--annotations", table, fields)) if annotations is not None else None
         (skipped if several and target.exists() else todo).append(TableImport(table, who, target, ann))
     missing = [t for t in todo if t.annotations is not None and not t.annotations.is_file()]
+    if missing and not several:
+        raise UserError(f"--annotations {missing[0].annotations}: no such file")
     if missing:
         named = ", ".join(f"{t.annotations} (for {t.table.name})" for t in missing[:_LISTED])
         more = f" and {len(missing) - _LISTED} more" if len(missing) > _LISTED else ""
