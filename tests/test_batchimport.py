@@ -124,13 +124,17 @@ def test_a_plain_path_or_a_bad_template_with_several_tables_is_refused(work: Pat
     assert snapshot(work) == before
 
 
-def test_two_tables_that_would_become_one_recording_are_refused(work: Path) -> None:
+def test_two_tables_that_would_become_one_recording_are_refused_and_one_named_twice_is_imported_once(work: Path) -> None:
     (work / "other").mkdir()
     (work / "other" / "person1_take1.csv").write_bytes((work / "raw" / "person1_take1.csv").read_bytes())
     code, _, err = invoke_hri("--workspace", work, "recordings", "import", work / "raw" / "person1_take1.csv",
                               work / "other" / "person1_take1.csv", "--layout", work / "device.yaml", *MATCH)
     assert code == 1 and "would both become" in err and str(work / "recordings" / "P01" / "person1_take1.mcap") in err
     assert not (work / "recordings").exists()
+    code, out, err = invoke_hri("--workspace", work, "recordings", "import", *[work / "raw" / "person1_take1.csv"] * 2,
+                                "--layout", work / "device.yaml", *MATCH)
+    assert code == 0, err
+    assert "imported 1 tables" in out and [p.name for p in (work / "recordings" / "P01").iterdir()] == ["person1_take1.mcap"]
 
 
 def test_a_batch_counts_each_tables_findings_on_one_line(work: Path) -> None:

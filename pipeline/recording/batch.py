@@ -77,7 +77,8 @@ def plan(tables: list[Path], ws: Workspace, subject: str, match: str | None = No
     ``recordings/<subject>/<table stem>.mcap`` each, their annotations named by a template. Refused
     before any write: ``--out`` or a plain ``--annotations`` with several tables, a name that
     ``--match`` misses, a template that cannot be filled, a bad subject id, two tables that would
-    become one recording, and any table to import whose annotations file is missing.
+    become one recording (one table named twice is imported once), and any table to import whose
+    annotations file is missing.
     """
     several = len(tables) > 1
     if several and out is not None:
@@ -96,6 +97,8 @@ def plan(tables: list[Path], ws: Workspace, subject: str, match: str | None = No
         fields = name_fields(table, pattern)
         who = check_subject(fill(subject, "--subject", table, fields))
         target = ws.subject_folder(who) / f"{table.stem}.mcap" if several else out or ws.new_recording(who)
+        if target in sources and sources[target].resolve() == table.resolve():
+            continue  # one file named twice (overlapping globs): imported once
         if target in sources:
             raise UserError(f"{sources[target]} and {table} would both become {target}; rename one of them")
         sources[target] = table
