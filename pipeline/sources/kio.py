@@ -3,7 +3,7 @@
 Addresses::
 
     tcp://127.0.0.1:7777                   # KIO server output stream
-    serial:///dev/ttyUSB0?baud=115200      # a tag or listener on a serial port (needs pyserial)
+    serial:///dev/ttyUSB0?baud=115200      # a tag or listener on a serial port (pyserial, in hri[runtime])
 
 A background thread reads bytes, cuts them into lines (CR, LF or CRLF; a line may span
 packets; a line longer than ``KioOptions.max_line_bytes`` is dropped whole), parses each
@@ -21,6 +21,7 @@ returns ``None`` for a well-formed line that is not a position, and raises for g
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import socket
 import threading
@@ -122,6 +123,8 @@ def parse_address(text: str) -> KioAddress:
             baud = int(query["baud"][0]) if "baud" in query else 115200
             if baud <= 0:
                 raise ValueError
+            if importlib.util.find_spec("serial") is None:  # checked with the address: before anything opens
+                raise UserError(f'KIO at {text}: serial addresses need pyserial: pip install "hri[runtime]"')
             return KioAddress(text, "serial", device=parts.netloc + parts.path, baud=baud)
     except ValueError:  # a port out of range, a baud that is not a number, a stray query
         pass
@@ -216,10 +219,8 @@ class _TcpLink:
 
 class _SerialLink:
     def __init__(self, address: KioAddress, options: KioOptions) -> None:
-        try:
-            import serial  # optional: only serial addresses need pyserial
-        except ImportError:
-            raise UserError(f"KIO at {address.text}: serial addresses need pyserial (pip install pyserial)") from None
+        import serial  # in hri[runtime]; parse_address refused a serial address without it
+
         self._port = serial.Serial(address.device, baudrate=address.baud, timeout=options.read_timeout_s)
 
     def read(self) -> bytes:
