@@ -60,7 +60,7 @@ def deploy_cmd(
     driver: str | None = typer.Option(None, "--driver", help="Tech-MCS SDK adapter, package.module:Class."),
     uwb: str | None = typer.Option(None, "--uwb", help="The cell's KIO UWB tag, tcp://HOST:PORT or serial:///dev/ttyUSB0?baud=115200."),
     subject: str | None = typer.Option(None, "--subject", help="The simulated worker (default: the script's, else A)."),
-    robot: str = typer.Option("sim", "--robot", help="sim (pybullet iiwa 7 R800), kst://HOST[:PORT][?mode=servo|ptp] (KST 1.7 server; mode found at connect) or dry."),
+    robot: str = typer.Option("sim", "--robot", help="sim (pybullet iiwa 7 R800, needs hri\\[sim]), kst://HOST[:PORT][?mode=servo|ptp] (KST 1.7 server; mode found at connect) or dry."),
     tasks: str = typer.Option("cell", "--tasks", help="Task tree and taught poses (YAML, or the built-in cell)."),
     gestures: str = typer.Option("default", "--gestures", help="Command-to-gesture mapping (YAML, or the built-in default)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds (default: the bundle's)."),

@@ -1,13 +1,16 @@
 """``hri deploy`` assembled from its options: bundle, worker script, segmentation thresholds,
 tasks, source, robot, speech, screen, transcript and recording, then one live run.
 
-Checks come in a fixed order, each a one-line :class:`~pipeline.errors.UserError`, before
-the robot link opens; the bundle's first: loaded, verified and admitted
-(:func:`pipeline.bundle.signing.admit`: a real robot runs only a bundle signed by a trusted
-key, unless ``allow_unsigned``); no file the run writes (transcript, summary, snapshot) may
-exist yet. The run ends with the script, ``duration``, Ctrl-C (SIGTERM too, where the command
-maps it so) or an error: whichever it is, the robot is stopped, speech ends, the recording is
-closed and ``<transcript>.summary.json`` gets the run's latencies.
+:func:`check` makes every option a :class:`DeployPlan` before anything opens (no source, robot,
+screen or file): each check a one-line :class:`~pipeline.errors.UserError`, in a fixed order.
+The robot's spec comes first (``--robot sim`` needs ``hri[sim]``, which ``hri[runtime]`` lacks),
+then the bundle: loaded, verified and admitted (:func:`pipeline.bundle.signing.admit`: a real
+robot runs only a bundle signed by a trusted key, unless ``allow_unsigned``); no file the run
+writes (transcript, summary, snapshot) may exist yet. What only an open source can tell (a
+replay's layout against the bundle's) is checked at start, before the robot connects.
+The run ends with the script, ``duration``, Ctrl-C (SIGTERM too, where the command maps it so)
+or an error: whichever it is, the robot is stopped, speech ends, the recording is closed and
+``<transcript>.summary.json`` gets the run's latencies.
 """
 
 from __future__ import annotations
@@ -18,12 +21,19 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pipeline.bundle.load import Bundle
 from pipeline.errors import UserError
 from pipeline.fileio import write_new
 from pipeline.workspace import Workspace, check_subject, unique_path
+
+if TYPE_CHECKING:
+    from pipeline.runtime.deploy import DeployConfig
+    from pipeline.runtime.robots import RobotSpec
+    from pipeline.runtime.script import Script
+    from pipeline.runtime.tasks import Mapping, Tasks
+    from pipeline.sources import SourceSpec
 
 
 @dataclass(frozen=True)
@@ -67,23 +77,26 @@ class DeployResult:
     recording: Path | None
 
 
-def _speaker(speech: str, live: bool):
-    from pipeline.speech import Speaker
+@dataclass(frozen=True)
+class DeployPlan:
+    """A run with every option checked and nothing opened yet: what :func:`deploy` opens and runs."""
 
-    if speech not in ("espeak", "none", "auto"):
-        raise UserError(f"--speech must be espeak, none or auto, got {speech!r}")
-    return Speaker(enabled=speech == "espeak" or (speech == "auto" and live))
-
-
-def _screen(screen: str, port: int):
-    """A started screen page, or None."""
-    if screen == "web":
-        from pipeline.runtime.screen import Screen
-
-        return Screen(port=port).start()
-    if screen != "none":
-        raise UserError(f"--screen must be web or none, got {screen!r}")
-    return None
+    bundle: Bundle
+    warning: str | None  # said before the run: the bundle is unsigned or its key untrusted
+    worker: Script | None
+    subject: str
+    live: bool  # paced by the clock: speech on with --speech auto, the recording's wall clock
+    thresholds: dict[str, float]
+    w: int
+    k_s: float
+    tasks: Tasks
+    mapping: Mapping
+    source: SourceSpec
+    robot: RobotSpec
+    speak: bool
+    screen: bool
+    log: Path
+    config: DeployConfig
 
 
 def _recording(ws: Workspace, o: DeployOptions, who: str, bundle: Bundle, src: Any, live: bool):
@@ -106,33 +119,43 @@ def _outputs(ws: Workspace, o: DeployOptions) -> Path:
     return log
 
 
-def _admit(ws: Workspace, o: DeployOptions, b: Bundle) -> str | None:
+def _admit(ws: Workspace, o: DeployOptions, b: Bundle, real: bool) -> str | None:
     """Refuse a bundle the robot may not run; the warning to show for one it runs unsigned."""
     from pipeline.bundle.signing import admit, trusted_keys
 
-    real = o.robot not in ("sim", "dry")  # kst://, or a spec open_robot refuses later: fail closed
     return admit(b.source, b.signer, trusted_keys(o.trust, ws.trust), real, o.allow_unsigned).warning
 
 
-def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], None],
-           on_ready: Callable[[str | None], None], *, on_warning: Callable[[str], None]) -> DeployResult:
-    """Assemble the runtime, call ``on_ready`` with the screen's URL (None without one), run it.
+def _check_choices(o: DeployOptions) -> None:
+    """The options whose values are a fixed set or a range."""
+    if o.speech not in ("espeak", "none", "auto"):
+        raise UserError(f"--speech must be espeak, none or auto, got {o.speech!r}")
+    if o.screen not in ("web", "none"):
+        raise UserError(f"--screen must be web or none, got {o.screen!r}")
+    if not 0 <= o.screen_port <= 65535:
+        raise UserError(f"--screen-port must be 0 to 65535, got {o.screen_port}")
+    if not o.zone > 0:
+        raise UserError(f"--zone must be a radius above 0 m (inf: no gate), got {o.zone}")
 
-    ``on_log`` sees every transcript entry as it is written; ``on_warning`` gets the one line
-    said before the run when the bundle is unsigned or its key untrusted."""
+
+def check(ws: Workspace, o: DeployOptions) -> DeployPlan:
+    """Every check of the run, in the module docstring's order; opens nothing and writes nothing."""
+    from pipeline.runtime.robots import parse_robot
+
+    robot = parse_robot(o.robot)
+    _check_choices(o)  # before the imports the rest needs: a bad option is told at once
+
     from pipeline.bundle.load import newest as newest_bundle
     from pipeline.runtime import load_bundle
-    from pipeline.runtime.deploy import DeployConfig, Runtime
+    from pipeline.runtime.deploy import DeployConfig
     from pipeline.runtime.recognizer import RecognizerConfig, segmentation_for
-    from pipeline.runtime.robots import open_robot
-    from pipeline.runtime.script import ScriptRunner, load_script
+    from pipeline.runtime.script import load_script
     from pipeline.runtime.tasks import load_mapping, load_tasks
-    from pipeline.sources import open_source
+    from pipeline.sources import parse_source
 
-    path = o.bundle or newest_bundle(ws.artifacts / "bundles")
-    b = load_bundle(path)
+    b = load_bundle(o.bundle or newest_bundle(ws.artifacts / "bundles"))
     b.verify()
-    warning = _admit(ws, o, b)  # said once every check has passed: a refused run needs no warning
+    warning = _admit(ws, o, b, robot.real)  # said once every check has passed: a refused run needs no warning
     worker = load_script(o.script) if o.script else None
     if worker and not o.source.startswith("sim"):
         raise UserError("--script drives the simulated worker: use it with --source sim")
@@ -140,34 +163,51 @@ def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], N
     live = o.realtime if o.realtime is not None else worker is None
     thresholds, w, k_s = segmentation_for(b, o.calibration)
     task_tree, mapping = load_tasks(o.tasks), load_mapping(o.gestures)
-    mapping.check(b.labels, b.source)  # before the warning: a refused run needs none
-    if o.source == "cell":
-        raise UserError("--source cell: name the IMU hub's port, --source techmcs:PORT --driver package.module:Class, "
-                        "and the UWB tag with --uwb")
-    log_path = _outputs(ws, o)
-    src = open_source(o.source, who, seed=o.seed, realtime=live, driver=o.driver, uwb=o.uwb)
-    bot = open_robot(o.robot, task_tree.rel_vel)
-    speaker = _speaker(o.speech, live)
-    view = _screen(o.screen, o.screen_port)
-    if o.snapshot is not None and not hasattr(bot, "snapshot"):
+    mapping.check(b.labels, b.source)
+    source = parse_source(o.source, o.driver, o.uwb)
+    config = DeployConfig(RecognizerConfig.from_options(o.zone, o.early_end, o.merge), max_s=o.duration)
+    log = _outputs(ws, o)
+    if o.snapshot is not None and robot.kind != "sim":
         raise UserError("--snapshot needs --robot sim")
+    return DeployPlan(b, warning, worker, who, live, thresholds, w, k_s, task_tree, mapping, source, robot,
+                      o.speech == "espeak" or (o.speech == "auto" and live), o.screen == "web", log, config)
+
+
+def deploy(ws: Workspace, o: DeployOptions, on_log: Callable[[dict[str, Any]], None],
+           on_ready: Callable[[str | None], None], *, on_warning: Callable[[str], None]) -> DeployResult:
+    """:func:`check` the options, open the source, robot, speech and screen, call ``on_ready``
+    with the screen's URL (None without one) and run.
+
+    ``on_log`` sees every transcript entry as it is written; ``on_warning`` gets the one line
+    said before the run when the bundle is unsigned or its key untrusted."""
+    plan = check(ws, o)  # before these imports: a bad --robot or --screen is told before a second of them
+    from pipeline.runtime.deploy import Runtime
+    from pipeline.runtime.screen import Screen
+    from pipeline.runtime.script import ScriptRunner
+    from pipeline.speech import Speaker
+
+    b, log_path, who, live = plan.bundle, plan.log, plan.subject, plan.live
+    src = plan.source.open(who, seed=o.seed, realtime=live)
+    bot = plan.robot.open(plan.tasks.rel_vel)
+    speaker = Speaker(enabled=plan.speak)
+    view = Screen(port=o.screen_port).start() if plan.screen else None
     folder = ws.subject_folder(who)
     made = [d for d in (*log_path.parents, folder, *folder.parents) if not d.exists()]  # deepest first
     log_path.parent.mkdir(parents=True, exist_ok=True)
     target, writer = _recording(ws, o, who, b, src, live) if o.record else (None, None)
-    config = DeployConfig(RecognizerConfig.from_options(o.zone, o.early_end, o.merge), max_s=o.duration)
     interrupted = False
     try:
         transcript = open(log_path, "x")  # exclusive: a file that appeared since the check stays as it is
     except FileExistsError:
         raise UserError(f"{log_path} exists; choose another --log (hri deploy never overwrites a file)") from None
     with transcript:
-        runtime = Runtime(b, src, bot, task_tree, mapping, thresholds, w, k_s, speak=speaker.say, screen=view,
-                          transcript=transcript, writer=writer, script=ScriptRunner(worker, src.cue) if worker else None,
-                          sequence_mode=o.sequence, config=config, on_log=on_log, snapshot=o.snapshot)
+        runtime = Runtime(b, src, bot, plan.tasks, plan.mapping, plan.thresholds, plan.w, plan.k_s, speak=speaker.say,
+                          screen=view, transcript=transcript, writer=writer,
+                          script=ScriptRunner(plan.worker, src.cue) if plan.worker else None,
+                          sequence_mode=o.sequence, config=plan.config, on_log=on_log, snapshot=o.snapshot)
         try:
-            if warning:
-                on_warning(warning)
+            if plan.warning:
+                on_warning(plan.warning)
             on_ready(view.url if view is not None else None)
             runtime.run()
         except KeyboardInterrupt:
