@@ -123,12 +123,25 @@ def test_deploy_dry_on_a_replay_records_on_the_runtime_extra(runtime_python, dep
 
 
 def test_deploy_drives_a_kst_robot_on_the_runtime_extra(runtime_python, deploy_workspace, tmp_path):
+    """The default source, the simulated worker, needs no simulator package either (only the robot does)."""
     with FakeKstServer() as server:
         code, out, err = hri_in(runtime_python, "deploy", "--robot", f"kst://127.0.0.1:{server.port}", "--allow-unsigned",
                                 "--duration", "1", *QUIET, "--log", tmp_path / "run.jsonl", cwd=deploy_workspace)
         connections, received = server.connections, list(server.received)
     assert code == 0, err
     assert connections >= 1 and "getJointsPositions" in received
+
+
+def test_a_serial_kio_address_without_pyserial_is_refused_as_it_is_parsed(monkeypatch):
+    from pipeline.errors import UserError
+    from pipeline.sources import kio
+
+    assert kio.parse_address("serial:///dev/ttyUSB0").device == "/dev/ttyUSB0"  # pyserial is here
+    real = kio.importlib.util.find_spec
+    monkeypatch.setattr(kio.importlib.util, "find_spec", lambda name, *a: None if name == "serial" else real(name, *a))
+    with pytest.raises(UserError, match=r'serial addresses need pyserial: pip install "hri\[runtime\]"'):
+        kio.parse_address("serial:///dev/ttyUSB0")
+    assert kio.parse_address("tcp://127.0.0.1:7000").port == 7000
 
 
 def test_robot_sim_without_the_simulator_is_one_line_naming_the_extra(runtime_python, deploy_workspace):
