@@ -44,6 +44,21 @@ def echo(text: object, err: bool = False) -> None:
     print(shown(text), file=sys.stderr if err else sys.stdout)
 
 
+def report(markdown: str) -> None:
+    """A Markdown report on stdout: on a terminal rendered by rich (headings, lists, pipe tables;
+    the reports' ``<sub>`` intervals dim), to a pipe or file the Markdown as it is."""
+    if not console.is_terminal:
+        echo(markdown)
+        return
+    from rich.markdown import Markdown  # markdown-it: imported only when a report is shown
+    from rich.theme import Theme
+
+    # rich's Markdown styles <kbd> and drops other inline HTML, so the intervals go as <kbd>, shown dim
+    text = shown(markdown).replace("<sub>", "<kbd>").replace("</sub>", "</kbd>")
+    with console.use_theme(Theme({"markdown.kbd": "dim"})):
+        console.print(Markdown(text, hyperlinks=False))
+
+
 console = _Console()
 err_console = _Console(stderr=True)
 

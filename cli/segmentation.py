@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, echo, frame_range, known_subject_list, params, progress, workspace
+from cli.common import console, echo, frame_range, known_subject_list, params, progress, report, workspace
 from pipeline.errors import UserError
 from pipeline.workspace import check_subject
 
@@ -151,5 +151,5 @@ def eval_segmentation(
                         on_progress=lambda: bar.advance(task))
     result["recordings"] = {s: str(r.path) for s, r in sessions.items()}
     text, md = write_reports(result, ws.artifacts / "reports")
-    echo(text)
+    report(text)
     echo(md)

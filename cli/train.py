@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, echo, known_subject_list, params, progress, workspace
+from cli.common import console, echo, known_subject_list, params, progress, report, workspace
 from pipeline.errors import UserError
 
 
@@ -117,7 +117,7 @@ def eval_cmd(
             result = classification.table2(found, train_subjects, tested, params=params_, baselines=baselines,
                                            composed=composed, on_progress=tick, methods=chosen)
     text, md = write_reports(result, ws.artifacts / "reports", leave_subject_out)
-    echo(text)
+    report(text)
     echo(md)
 
 
@@ -174,5 +174,5 @@ def eval_stream(
     with progress(transient=True) as bar:
         task = bar.add_task("stream", total=len(checked.recordings))
         text, md = run(checked, lambda what: bar.update(task, description=what, advance=1))
-    echo(text)
+    report(text)
     echo(md)
