@@ -108,8 +108,8 @@ def eval_cmd(
     params_ = train_params(None, p.pick(seed, "eval.seed"))
     baselines = p.pick(baselines, "eval.baselines")
     with progress(transient=True) as bar:
-        task = bar.add_task("eval", total=None)
-        tick = lambda what: bar.update(task, description=what, advance=1)  # noqa: E731
+        task = bar.add_task("eval", total=None)  # the pipeline gives the total with the first tick
+        tick = lambda what, total: bar.update(task, description=what, total=total, advance=1)  # noqa: E731
         if leave_subject_out:
             result = classification.leave_subject_out(found, tested, params=params_, baselines=baselines,
                                                       composed=composed, on_progress=tick, methods=chosen)

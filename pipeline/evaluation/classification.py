@@ -39,6 +39,11 @@ def _test(head: Head, x: np.ndarray, y: np.ndarray, all_labels: list[str]) -> tu
     return cell(list(y), list(pred), all_labels, head.fit_seconds, time.perf_counter() - t), pred == y
 
 
+def _key(kind: str, method: str, train_subjects: Sequence[str] | None, train_parity: str | None) -> tuple:
+    """A fitted head's identity: heads trained on the same samples are fitted once."""
+    return kind, method, tuple(train_subjects or ()), train_parity
+
+
 def _paired(right: dict[str, dict[str, np.ndarray]], unseen: set[str]) -> dict[str, Any]:
     """MLP against SVM (exact McNemar) per subject and pooled over the subjects not trained on."""
     mlp, svm = right.get("mlp", {}), right.get("svm", {})
@@ -63,9 +68,13 @@ def _composed(heads: dict[tuple[str, str], Head], data: tuple, method: str, pari
 
 def run(datasets: Mapping[str, Dataset], splits: Sequence[tuple[str, list[str] | None, str | None, str | None]],
         params: TrainParams = TrainParams(), baselines: bool = True, composed: Composed | None = None,
-        on_progress: Callable[[str], None] | None = None, methods: Sequence[str] = METHODS) -> dict[str, Any]:
+        on_progress: Callable[[str, int], None] | None = None, methods: Sequence[str] = METHODS) -> dict[str, Any]:
     """``datasets`` by kind (sg, dg: either or both); each split is (test subject, training
-    subjects, training parity, test parity); ``methods`` are the heads besides the baselines."""
+    subjects, training parity, test parity); ``methods`` are the heads besides the baselines.
+    ``on_progress(what, total)`` is called before each head is fitted and after each subject
+    is tested: ``total`` times in all."""
+    total = len({_key(kind, method, train_subjects, train_parity) for _, train_subjects, train_parity, _ in splits
+                 for kind in datasets for method in _methods(kind, methods, baselines)}) + len(splits)
     cells: dict[str, dict[str, dict[str, Any]]] = {kind: {} for kind in datasets}
     right: dict[str, dict[str, dict[str, np.ndarray]]] = {kind: {} for kind in datasets}
     unseen: set[str] = set()
@@ -81,10 +90,10 @@ def run(datasets: Mapping[str, Dataset], splits: Sequence[tuple[str, list[str] |
             train = select(ds, train_subjects, train_parity)
             test = select(ds, [subject], test_parity)
             for method in _methods(kind, methods, baselines):
-                key = (kind, method, tuple(train_subjects or ()), train_parity)
+                key = _key(kind, method, train_subjects, train_parity)
                 if key not in cache:
                     if on_progress:
-                        on_progress(f"train {kind.upper()} {method} on {','.join(train_subjects or [])}")
+                        on_progress(f"train {kind.upper()} {method} on {','.join(train_subjects or [])}", total)
                     cache[key] = fit_head(kind, method, ds.x[train], y_all[train], params, ds.meta.get("eta", 42))
                 heads[(kind, method)] = cache[key]
                 if test.any():
@@ -96,7 +105,7 @@ def run(datasets: Mapping[str, Dataset], splits: Sequence[tuple[str, list[str] |
                 if acc:
                     comp.setdefault(method, {})[subject] = acc
         if on_progress:
-            on_progress(f"tested {subject}")
+            on_progress(f"tested {subject}", total)
     return {"cells": cells, "composed": comp, "paired": {k: _paired(r, unseen) for k, r in right.items()},
             "params": vars(params)}
 
