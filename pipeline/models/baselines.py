@@ -11,6 +11,7 @@ aeon and scikit-learn are imported where they are used, so importing this module
 from __future__ import annotations
 
 import time
+import warnings
 from typing import Any, Self
 
 import numpy as np
@@ -70,9 +71,15 @@ class DtwNearestNeighbour(_Fitted):
     def predict_proba(self, X: Any) -> np.ndarray:
         """One-hot (n, k): the class of each sample's nearest training series."""
         from aeon.distances import dtw_pairwise_distance
+        from numba.core.errors import NumbaTypeSafetyWarning
 
         series = as_series(self._samples(X), self.eta_channels)
-        nearest = dtw_pairwise_distance(series, self.series_, window=self.window).argmin(axis=1)
+        with warnings.catch_warnings():
+            # numba compiling aeon's DTW (first call, cold cache) warns of a uint64 -> int64 cast of
+            # array indices: nothing the user can act on, so not shown
+            warnings.filterwarnings("ignore", category=NumbaTypeSafetyWarning)
+            distances = dtw_pairwise_distance(series, self.series_, window=self.window)
+        nearest = distances.argmin(axis=1)
         return _one_hot(self.codes_[nearest], len(self.classes_))
 
 
