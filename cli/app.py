@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import os
 import sys
 from pathlib import Path
 from typing import NoReturn
@@ -56,8 +57,28 @@ def main() -> None:
                f"(recover it with hri recordings recover)" if exc.errno == errno.ENOSPC else
                f"{exc.filename or ''}{': ' if exc.filename else ''}{exc.strerror or exc}")
     except KeyboardInterrupt:
-        common.echo("hri: interrupted", err=True)
-        sys.exit(130)
+        _interrupted()
+    except SystemExit as exc:
+        if _by_ctrl_c(exc):  # typer turns Ctrl-C into a silent exit 130
+            _interrupted()
+        raise
+
+
+def _by_ctrl_c(exc: BaseException | None) -> bool:
+    """Whether a KeyboardInterrupt is among the causes of ``exc``."""
+    while exc is not None and not isinstance(exc, KeyboardInterrupt):
+        exc = exc.__cause__ or exc.__context__
+    return exc is not None
+
+
+def _interrupted() -> NoReturn:
+    """Ctrl-C: one line on stderr, exit 130. The stack has unwound (files closed, temporary ones
+    removed); ``os._exit`` because CPython ends by SIGINT instead, whatever ``sys.exit`` says, when
+    the interrupt passed through a C extension running Python code (during an import, say)."""
+    common.echo("hri: interrupted", err=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(130)
 
 
 def _error(what: object) -> NoReturn:

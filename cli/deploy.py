@@ -112,3 +112,5 @@ def deploy_cmd(
     if result.recording is not None:
         console.print(f"recording: {result.recording}")
     echo(result.log)
+    if result.interrupted:
+        raise typer.Exit(130)

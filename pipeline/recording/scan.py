@@ -11,6 +11,7 @@ searching for the next chunk that decodes with a correct CRC.
 
 from __future__ import annotations
 
+import contextlib
 import mmap
 import struct
 import threading
@@ -390,9 +391,15 @@ def scan(path: str | Path, strict: bool = True) -> Scan:
                 # Raise after the except block: its traceback holds slices of ``buf``,
                 # which must be gone before the map can be released.
                 damaged = True
-        finally:
+        except BaseException:
             buf.release()
-            mapped.close()
+            # Ctrl-C inside _walk: its traceback holds slices of the map, which then cannot be
+            # closed yet; the collector closes it, and the interrupt goes on, not a BufferError
+            with contextlib.suppress(BufferError):
+                mapped.close()
+            raise
+        buf.release()
+        mapped.close()
     if damaged:
         raise UserError(f"{result.where()}; {recover}")
     _assemble(result)
