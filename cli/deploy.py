@@ -47,11 +47,16 @@ def _show(entry: dict[str, Any]) -> None:
         console.print(*parts, highlight=False)
 
 
-def _ready(url: str | None) -> None:
-    """The runtime is assembled: from now on SIGTERM stops it; say where the screen is."""
+def _ready(url: str | None, scripted: bool, simulated: bool) -> None:
+    """The runtime is assembled: from now on SIGTERM stops it; say where the screen is and, for a
+    run no script ends, how to end it and (simulated) that the worker will not move by itself."""
     signal.signal(signal.SIGTERM, _interrupt)
     if url is not None:
         console.print(f"screen: {url}", highlight=False)
+    if not scripted:
+        console.print("Ctrl-C stops the robot and ends the run", highlight=False)
+    if simulated and not scripted:
+        console.print("simulated worker: waits at the bench, no gestures (try --script bring-tool)", highlight=False)
 
 
 def deploy_cmd(
@@ -99,7 +104,8 @@ def deploy_cmd(
     options = DeployOptions(bundle, source, driver, uwb, subject, robot, tasks, gestures, calibration, script, sequence, speech,
                             screen, screen_port, record, log, snapshot, realtime, duration, zone, seed, tuple(trust), allow_unsigned,
                             early_end, merge)
-    result = deploy(workspace(), options, on_log=_show, on_ready=_ready, on_warning=_warn)
+    result = deploy(workspace(), options, on_log=_show, on_ready=lambda url: _ready(url, script is not None, source == "sim"),
+                    on_warning=_warn)
     if result.interrupted:
         console.print("interrupted: robot stopped")
     summary = result.summary
