@@ -22,8 +22,26 @@ app = typer.Typer(
 )
 
 
+def _version(asked: bool) -> None:
+    """``hri --version``: the installed package's version and the bundle format it writes."""
+    if not asked:
+        return
+    from importlib.metadata import PackageNotFoundError, version
+
+    from pipeline.bundle.manifest import FORMAT, FORMAT_VERSION
+
+    try:
+        installed = version("hri")
+    except PackageNotFoundError:
+        installed = "(not installed: run from a checkout)"
+    common.echo(f"hri {installed}, {FORMAT} format {FORMAT_VERSION}")
+    raise typer.Exit()
+
+
 @app.callback()
-def _root(workspace: Path | None = common.WorkspaceOption) -> None:
+def _root(workspace: Path | None = common.WorkspaceOption,
+          version: bool = typer.Option(False, "--version", is_eager=True, callback=_version,
+                                       help="Print hri's version and the bundle format it writes, and exit.")) -> None:
     common.State.workspace = workspace
 
 
