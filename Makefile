@@ -28,7 +28,7 @@ demo: repro
 	$(BIN)/hri bundle inspect artifacts/bundles/hri-1.0.0.onnx
 	$(BIN)/hri bundle verify artifacts/bundles/hri-1.0.0.onnx
 	rm -f artifacts/deploy/bring-tool.jsonl artifacts/deploy/bring-tool.summary.json artifacts/deploy/iiwa-delivered.png  # deploy never overwrites
-	$(BIN)/hri deploy artifacts/bundles/hri-1.0.0.onnx --script scenarios/bring-tool.yaml --screen none \
+	$(BIN)/hri deploy artifacts/bundles/hri-1.0.0.onnx --script bring-tool --screen none \
 	  --log artifacts/deploy/bring-tool.jsonl --snapshot artifacts/deploy/iiwa-delivered.png
 	@echo "demo done: Table 1 in artifacts/reports/segmentation.md, Table 2 in artifacts/reports/eval.md, the bundle in artifacts/bundles/, the deploy transcript and the iiwa at the delivered pose in artifacts/deploy/"
 

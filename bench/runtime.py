@@ -2,7 +2,7 @@
 
 Usage: .venv/bin/python bench/runtime.py WORKSPACE [--runs N] [--realtime]   (a workspace with a
 bundle in artifacts/bundles/, e.g. after `make demo`). Runs the scripted scenarios
-(scenarios/bring-tool.yaml and stop-during-motion.yaml) with the simulated iiwa, seeds 0..N-1,
+(pipeline/data/scenarios/bring-tool.yaml and stop-during-motion.yaml) with the simulated iiwa, seeds 0..N-1,
 and measures on the wall clock, inside the same runs:
 
 - per frame: the loop's work for one 25 Hz sensor frame (features, segmentation, and on the
@@ -33,7 +33,7 @@ from pipeline.runtime.script import ScriptRunner, load_script
 from pipeline.runtime.tasks import load_mapping, load_tasks
 from pipeline.sim.source import SimSource
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+SCENARIOS = Path(__file__).resolve().parents[1] / "pipeline" / "data" / "scenarios"
 
 
 def main() -> None:

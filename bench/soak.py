@@ -5,7 +5,7 @@ Usage: .venv/bin/python bench/soak.py [WORKSPACE] [--duration 600] [--build DIR]
 Runs what ``hri deploy --source sim --robot sim`` runs, in this process (so the runtime's stats
 can be read): the simulated worker paced by the wall clock, the bundle, the PRTM socket, the
 pybullet iiwa and the web screen on 127.0.0.1 with a client polling it five times a second as
-the page does. The worker acts out ``scenarios/soak.yaml`` over and over (a tool, a part stopped
+the page does. The worker acts out ``pipeline/data/scenarios/soak.yaml`` over and over (a tool, a part stopped
 on its way, the robot home); a cycle that stalls (a gesture misread, so the script waits in
 vain) is abandoned with Stop and started again. The transcript goes to a temporary file, as
 ``hri deploy`` writes one. Measured:
@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "scenarios" / "soak.yaml"
+SCRIPT = ROOT / "pipeline" / "data" / "scenarios" / "soak.yaml"
 BOUNDS = {"growth_mb": 20.0, "p99_drift_ms": 1.0, "lag_p99_ms": 40.0}
 MIN_HALF_FRAMES = 2500  # the drift is judged when each half after the warm-up has this many (100 s)
 

@@ -52,7 +52,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def scenarios() -> dict[str, Script]:
     """The baseline and the walk-in (the worker back to the station while the arm moves, then aside again)."""
-    base = load_script(ROOT / "scenarios" / "bring-tool.yaml")
+    base = load_script("bring-tool")
     aside = next(i for i, s in enumerate(base.steps) if s.kind == "aside")
     walk_in = parse_script({"steps": [{"do": "ready", "when": "robot moving", "hold_s": 4.0}, "aside",
                                       {"do": "ready", "when": "state idle", "timeout_s": 120.0}]}, "walk-in").steps

@@ -69,7 +69,8 @@ def deploy_cmd(
     tasks: str = typer.Option("cell", "--tasks", help="Task tree and taught poses (YAML, or the built-in cell)."),
     gestures: str = typer.Option("default", "--gestures", help="Command-to-gesture mapping (YAML, or the built-in default)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds (default: the bundle's)."),
-    script: Path | None = typer.Option(None, "--script", help="A worker script (scenarios/*.yaml): the simulated worker acts it out, deploy ends with it."),
+    script: Path | None = typer.Option(None, "--script", help="A worker script, built in (bring-tool, stop-during-motion, soak) or a YAML path: "
+                                         "the simulated worker acts it out, deploy ends with it."),
     sequence: bool = typer.Option(False, "--sequence", help="Sequence mode: the tasks' preset sequence, each started with NEXT, no validation."),
     speech: str = typer.Option("auto", "--speech", help="espeak, none, or auto (espeak when running in real time)."),
     screen: str = typer.Option("web", "--screen", help="web (a page on 127.0.0.1) or none."),
@@ -96,7 +97,7 @@ def deploy_cmd(
     sim and dry run an unsigned one with a warning. The transcript logs every recognised
     gesture, PRTM transition, spoken line and robot command; the summary gives latencies.
 
-    Example: hri deploy --script scenarios/bring-tool.yaml --snapshot artifacts/deploy/iiwa.png
+    Example: hri deploy --script bring-tool --snapshot artifacts/deploy/iiwa.png
     Example: hri deploy artifacts/bundles/hri-1.0.0.onnx --source techmcs:COM3 --driver lab.sdk:Hub --uwb tcp://10.0.0.5:7000 --robot kst://172.31.1.147
     """
     from pipeline.runtime.launch import DeployOptions, deploy

@@ -198,7 +198,7 @@ def deploy_workspace(gesture_workspace, tmp_path_factory) -> Path:
 
 
 def run_scenario(ws: Path, script_name: str, robot, config=None, **kw):
-    """``scenarios/<script_name>`` acted out by the simulated worker (seed 0) against ``robot`` with
+    """``pipeline/data/scenarios/<script_name>`` acted out by the simulated worker (seed 0) against ``robot`` with
     the workspace's bundle, as ``hri deploy`` runs it: (runtime, stats, transcript entries)."""
     import io
     import json
@@ -211,7 +211,7 @@ def run_scenario(ws: Path, script_name: str, robot, config=None, **kw):
 
     bundle = load_bundle(ws / "artifacts/bundles/hri-1.0.0.onnx")
     seg = bundle.manifest["segmentation"]
-    script = load_script(ROOT / "scenarios" / script_name)
+    script = load_script(ROOT / "pipeline" / "data" / "scenarios" / script_name)
     source = SimSource(script.subject, seed=0)
     transcript = io.StringIO()
     runtime = Runtime(bundle, source, robot, load_tasks(), load_mapping(), seg["thresholds"], seg["w"], seg["k_s"],

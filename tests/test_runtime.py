@@ -32,7 +32,7 @@ from pipeline.runtime.tasks import (
 )
 from pipeline.sim.source import SimSource
 
-SCENARIOS = __import__("pathlib").Path(__file__).resolve().parents[1] / "scenarios"
+SCENARIOS = __import__("pathlib").Path(__file__).resolve().parents[1] / "pipeline" / "data" / "scenarios"
 
 
 def _prtm(sequence=False):

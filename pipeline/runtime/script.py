@@ -24,7 +24,7 @@ from typing import Any
 
 from pipeline.errors import UserError, quote
 from pipeline.protocol import Step
-from pipeline.yamlfiles import finite, read_file
+from pipeline.yamlfiles import finite, load
 
 _HOLD = {"ready": 6.0, "aside": 5.5, "walk": 14.0, "rest": 2.5, "sg": 3.0, "dg": 5.5, "composed": 9.0, "wait": 0.0}
 _GESTURE = re.compile(r"^(SG\d+|DG\d+|DG\d+\+SG\d+)$")
@@ -81,8 +81,10 @@ def parse_script(data: Any, source: str) -> Script:
     return Script(str(data.get("name", Path(source).stem)), str(data.get("subject", "A")), tuple(steps))
 
 
-def load_script(path: str | Path) -> Script:
-    return parse_script(*read_file(path, "worker script"))
+def load_script(spec: str | Path) -> Script:
+    """A worker script from a YAML path or a built-in name (bring-tool, stop-during-motion, soak:
+    ``pipeline/data/scenarios/``)."""
+    return parse_script(*load(spec, "scenarios", "worker script"))
 
 
 def event_text(effect: dict[str, Any]) -> str:

@@ -44,7 +44,7 @@ from pipeline.runtime.tasks import load_mapping, load_tasks  # noqa: E402
 from pipeline.sim.source import SimSource  # noqa: E402
 from pipeline.workspace import Workspace, check_subject  # noqa: E402
 
-SCENARIOS = ROOT / "scenarios"
+SCENARIOS = ROOT / "pipeline" / "data" / "scenarios"
 MAPPING = load_mapping()
 STOP = MAPPING.commands["stop"]
 VALIDATE = MAPPING.commands["validation"]

@@ -35,7 +35,7 @@ from pipeline.bundle.load import load, read_manifest  # noqa: E402
 from pipeline.errors import UserError  # noqa: E402
 
 BUNDLE = "artifacts/bundles/hri-1.0.0.onnx"
-SCRIPT = ROOT / "scenarios" / "bring-tool.yaml"
+SCRIPT = ROOT / "pipeline" / "data" / "scenarios" / "bring-tool.yaml"
 
 
 @pytest.fixture(scope="module")
