@@ -16,7 +16,7 @@ from pipeline.workspace import check_subject
 def record(
     subject: str = typer.Option(..., "--subject", "-s", help="Subject id (letters, digits, '_' and '-')."),
     source: str = typer.Option("sim", "--source", help="sim (simulated worker), replay:PATH, or techmcs:PORT."),
-    protocol: str = typer.Option("full", "--protocol", "-p", help="full, calibration, gestures, composed, segmentation, shift, or a YAML path."),
+    protocol: str = typer.Option("full", "--protocol", "-p", help="full, calibration, gestures, composed, segmentation, shift, or a YAML path (its format: docs/protocols.md)."),
     out: Path | None = typer.Option(None, "--out", "-o", help="New recording (default: recordings/<subject>/<UTC time>.mcap)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the subject's newest recording of this protocol in a new file."),
     realtime: bool = typer.Option(False, "--realtime", help="Pace sim and replay sources at the recorded rate (25 Hz)."),
@@ -29,6 +29,7 @@ def record(
     gestures), prompting each step, and write the session to a new MCAP file.
 
     Ctrl-C closes the file with everything recorded so far; --resume carries on in a new file.
+    A protocol of your own is a YAML file: docs/protocols.md gives its fields and an example.
 
     Example: hri record --subject C --source sim --protocol full
     """
