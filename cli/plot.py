@@ -15,10 +15,11 @@ app = typer.Typer(help="Plots a person can look at.", no_args_is_help=True)
 def recording(
     path: Path = typer.Argument(..., help="Recording (.mcap)."),
     out: Path | None = typer.Option(None, "--out", "-o", help="PNG to write (default: artifacts/plots/<name>.png)."),
-    start: float = typer.Option(0.0, "--start", help="Seconds from the beginning."),
-    seconds: float | None = typer.Option(None, "--seconds", help="Length of the window (default: to the end)."),
+    start: float = typer.Option(0.0, "--start", min=0.0, help="Seconds from the beginning."),
+    seconds: float = typer.Option(60.0, "--seconds", min=0.0, help="Length of the window (inf: to the end; "
+                                  "step labels that find no room are left out)."),
 ) -> None:
-    """Each site's channels over time with the protocol steps shaded.
+    """Each site's channels over a window of time, with the protocol steps shaded and labelled.
 
     Example: hri plot recording recordings/C/20261216T090000Z.mcap --start 30 --seconds 60
     """
