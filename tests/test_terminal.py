@@ -106,14 +106,13 @@ def test_ctrl_c_in_a_long_command_is_one_line_exit_130_and_leaves_no_file(tmp_pa
                             cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 30
     # numpy is loaded only once a command runs (test_startup): from then on the GA is at most a second away
-    while "_multiarray_umath" not in Path(f"/proc/{proc.pid}/maps").read_text() and time.monotonic() < deadline:
+    while proc.poll() is None and "_multiarray_umath" not in Path(f"/proc/{proc.pid}/maps").read_text() and time.monotonic() < deadline:
         time.sleep(0.02)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
     assert (proc.returncode, out, err) == (130, "", "hri: interrupted\n")
-    assert not (tmp_path / "artifacts").exists() or not any((tmp_path / "artifacts").rglob("*"))
-    assert [p.name for p in tmp_path.rglob("*") if p.is_file()] == ["cal.mcap"]
+    assert [p.name for p in tmp_path.rglob("*") if p.is_file()] == ["cal.mcap"]  # no calibration, whole or partial
 
 
 def test_a_deploy_no_script_ends_says_how_to_stop_it_and_what_the_simulated_worker_does(monkeypatch):
