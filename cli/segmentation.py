@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, echo, frame_range, known_subject_list, params, progress, say_kept, workspace
+from cli.common import console, echo, frame_range, known_subject_list, params, progress, report, say_kept, workspace
 from pipeline.errors import UserError
 from pipeline.workspace import check_subject
 
@@ -157,6 +157,6 @@ def eval_segmentation(
     folder = ws.artifacts / "reports"
     with keeping(ws.root, "eval-segmentation", report_outputs(folder)) as kept:
         text, md = write_reports(result, folder)
-    echo(text)
+    report(text)
     say_kept(kept.line())
     echo(md)

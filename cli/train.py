@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, echo, known_subject_list, params, progress, say_kept, workspace
+from cli.common import console, echo, known_subject_list, params, progress, report, say_kept, workspace
 from pipeline.errors import UserError
 
 
@@ -117,8 +117,8 @@ def eval_cmd(
     params_ = train_params(None, p.pick(seed, "eval.seed"))
     baselines = p.pick(baselines, "eval.baselines")
     with progress(transient=True) as bar:
-        task = bar.add_task("eval", total=None)
-        tick = lambda what: bar.update(task, description=what, advance=1)  # noqa: E731
+        task = bar.add_task("eval", total=None)  # the pipeline gives the total with the first tick
+        tick = lambda what, total: bar.update(task, description=what, total=total, advance=1)  # noqa: E731
         if leave_subject_out:
             result = classification.leave_subject_out(found, tested, params=params_, baselines=baselines,
                                                       composed=composed, on_progress=tick, methods=chosen)
@@ -128,7 +128,7 @@ def eval_cmd(
     folder = ws.artifacts / "reports"
     with keeping(ws.root, "eval", report_outputs(folder, leave_subject_out)) as kept:
         text, md = write_reports(result, folder, leave_subject_out)
-    echo(text)
+    report(text)
     say_kept(kept.line())
     echo(md)
 
@@ -189,7 +189,7 @@ def eval_stream(
     with progress(transient=True) as bar, keeping(ws.root, "eval-stream", stream_outputs(ws.artifacts / "reports", leave_subject_out)) as kept:
         task = bar.add_task("stream", total=len(checked.recordings))
         text, md = run(checked, lambda what: bar.update(task, description=what, advance=1))
-    echo(text)
+    report(text)
     say_kept(kept.line())
     echo(md)
 
@@ -229,5 +229,5 @@ def eval_bundle(ctx: typer.Context, path: Path, subjects: str | None) -> None:
     with keeping(ws.root, "eval-bundle", bundled.report_outputs(folder, bundle.version)) as kept:
         text, md = bundled.write_reports(bundled.evaluate(bundle, samples, source), folder)
     say_kept(kept.line())
-    echo(text)
+    report(text)
     echo(md)
