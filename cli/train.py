@@ -224,7 +224,7 @@ def eval_bundle(ctx: typer.Context, path: Path, subjects: str | None) -> None:
     else:  # cut from the recordings: a while
         with progress(transient=True) as bar:
             task = bar.add_task("features", total=None)
-            samples, source = bundled.samples_of(ws, bundle, where, names, lambda: bar.advance(task))
+            samples, source = bundled.samples_of(ws, bundle, where, names, lambda total: bar.update(task, total=total, advance=1))
     folder = ws.artifacts / "reports"
     with keeping(ws.root, "eval-bundle", bundled.report_outputs(folder, bundle.version)) as kept:
         text, md = bundled.write_reports(bundled.evaluate(bundle, samples, source), folder)

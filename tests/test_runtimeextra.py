@@ -188,7 +188,7 @@ BAD = {
     "tasks": ("--tasks", "{tmp}/missing.yaml"),
     "gestures": ("--gestures", "{tmp}/missing.yaml"),
     "script": ("--script", "{tmp}/missing.yaml"),
-    "script with replay": ("--script", f"{ROOT}/scenarios/bring-tool.yaml", "--source",
+    "script with replay": ("--script", "bring-tool", "--source",
                            "replay:{ws}/recordings/A/20260105T090000Z.mcap"),
     "calibration": ("--calibration", "{tmp}/missing.json"),
     "log exists": ("--log", "{tmp}/taken.jsonl"),

@@ -133,8 +133,10 @@ def test_a_deploy_no_script_ends_says_how_to_stop_it_and_what_the_simulated_work
 
 
 def test_version_names_the_package_and_the_bundle_format():
+    from pipeline.bundle.manifest import FORMAT_VERSION
+
     code, out, err = invoke_hri("--version")
-    assert (code, out, err) == (0, f"hri {version('hri')}, hri-bundle format 2\n", "")
+    assert (code, out, err) == (0, f"hri {version('hri')}, hri-bundle format {FORMAT_VERSION}\n", "")
 
 
 def test_a_built_in_scenario_is_named_as_a_protocol_is():

@@ -115,9 +115,10 @@ def bundle_calibration(bundle: Bundle, layout: Any) -> Any:
                        MotionParams(w=seg["w"], k_s=seg["k_s"]), float(seg.get("calibration_error") or 0.0), (), ())
 
 
-def from_recordings(ws: Any, bundle: Bundle, subjects: Sequence[str], on_progress: Callable[[], None] | None = None) -> Samples:
+def from_recordings(ws: Any, bundle: Bundle, subjects: Sequence[str], on_progress: Callable[[int], None] | None = None) -> Samples:
     """The subjects' samples cut from their recordings as the bundle's datasets were (the training
-    record's segmentation mode; motion: with the bundle's thresholds) and vectors of the bundle's spec."""
+    record's segmentation mode; motion: with the bundle's thresholds) and vectors of the bundle's
+    spec; ``on_progress(total)`` after each of the ``total`` recordings."""
     from pipeline import datasets
     from pipeline.features.spec import FeatureSpec
     from pipeline.recording.select import gesture_recordings
@@ -132,7 +133,8 @@ def from_recordings(ws: Any, bundle: Bundle, subjects: Sequence[str], on_progres
         bundle.check_layout(rec.layout.to_dict(), str(rec.path))
     calibration = bundle_calibration(bundle, recs[0].layout) if mode == "motion" else None
     none = mode == "motion" and any(datasets.NONE in labels for labels in bundle.labels.values())
-    sg, dg = datasets.build(recs, spec, mode, (lambda _: calibration) if calibration else None, on_progress, none=none)
+    tick = (lambda: on_progress(len(recs))) if on_progress else None
+    sg, dg = datasets.build(recs, spec, mode, (lambda _: calibration) if calibration else None, tick, none=none)
     return by_subject({kind: ds for kind, ds in (("sg", sg), ("dg", dg)) if kind in bundle.kinds}, subjects)
 
 
@@ -157,7 +159,7 @@ def testable(ws: Any, bundle: Bundle) -> Testable:
 
 
 def samples_of(ws: Any, bundle: Bundle, where: Testable, subjects: Sequence[str],
-               on_progress: Callable[[], None] | None = None) -> tuple[Samples, str]:
+               on_progress: Callable[[int], None] | None = None) -> tuple[Samples, str]:
     """The subjects' samples from ``where`` and a note saying where they come from."""
     if where.datasets is not None:
         return by_subject(where.datasets, subjects), "the workspace's datasets (built with the bundle's feature spec, eta' and layout)"
