@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import mmap
 import struct
-import threading
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -22,23 +20,12 @@ import numpy as np
 import zstandard
 
 from pipeline.errors import UserError
+from pipeline.recording.records import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_MESSAGE, OP_MESSAGE_INDEX,
+                                        OP_METADATA, OP_SCHEMA, REC, decompress, map_, string)
 
-MAGIC = b"\x89MCAP0\r\n"
-OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 2, 3, 4, 5, 6, 7
-OP_METADATA, OP_DATA_END = 0x0C, 0x0F
 MESSAGE_HEADER = 31  # opcode 1, length 8, channel 2, sequence 4, log_time 8, publish_time 8
 _HEADER = np.dtype({"names": ["length", "channel", "sequence", "log_time", "publish_time"],
                     "formats": ["<u8", "<u2", "<u4", "<u8", "<u8"], "offsets": [1, 9, 11, 15, 23], "itemsize": MESSAGE_HEADER})
-_REC = struct.Struct("<BQ")
-#: What a chunk may declare as its uncompressed size, checked before anything is decompressed,
-#: so a small file cannot make the reader allocate or inflate gigabytes (a 132 KB zstd chunk
-#: can hold 4 GiB of zeros). Absolute: hri's chunks hold a second of data (about 110 KB for
-#: five sites) and other writers' defaults are 1-4 MiB, so 64 MiB is far above any real chunk.
-#: Ratio: hri's data compresses about 4:1, and a sensor stuck at zero about 50:1 (zstd's own
-#: limit is about 32000:1), so 1000:1 passes every real chunk while bounding what a file can
-#: expand to at 1000 times its size.
-MAX_CHUNK_BYTES = 64 << 20
-MAX_CHUNK_RATIO = 1000
 
 
 class Damaged(Exception):
@@ -113,85 +100,24 @@ class Scan:
         return self.data[start:start + int(self.lengths[i])]
 
 
-def _string(buf: bytes | memoryview, pos: int) -> tuple[str, int]:
-    (n,) = struct.unpack_from("<I", buf, pos)
-    end = pos + 4 + n
-    if end > len(buf):
-        raise ValueError("string runs past its record")
-    return bytes(buf[pos + 4:end]).decode(), end
-
-
-def _map(buf: bytes | memoryview, pos: int) -> tuple[dict[str, str], int]:
-    (n,) = struct.unpack_from("<I", buf, pos)
-    end, pos, out = pos + 4 + n, pos + 4, {}
-    while pos < end:
-        k, pos = _string(buf, pos)
-        v, pos = _string(buf, pos)
-        out[k] = v
-    return out, end
-
-
 def _schema_or_channel(scan: Scan, op: int, body: bytes | memoryview) -> None:
     if op == OP_SCHEMA:
         (sid,) = struct.unpack_from("<H", body, 0)
-        name, pos = _string(body, 2)
-        enc, pos = _string(body, pos)
+        name, pos = string(body, 2)
+        enc, pos = string(body, pos)
         (n,) = struct.unpack_from("<I", body, pos)
         scan.schemas[sid] = (name, enc, bytes(body[pos + 4:pos + 4 + n]))
     else:
         cid, sid = struct.unpack_from("<HH", body, 0)
-        topic, pos = _string(body, 4)
-        enc, pos = _string(body, pos)
-        meta, _ = _map(body, pos)
+        topic, pos = string(body, 4)
+        enc, pos = string(body, pos)
+        meta, _ = map_(body, pos)
         scan.channels[cid] = (sid, topic, enc, meta)
-
-
-_local = threading.local()
-
-
-def _zstd() -> zstandard.ZstdDecompressor:
-    """One decompressor per thread: making one costs more than decompressing a chunk."""
-    dctx = getattr(_local, "zstd", None)
-    if dctx is None:
-        dctx = _local.zstd = zstandard.ZstdDecompressor()
-    return dctx
-
-
-def _decompress(body: memoryview) -> bytes:
-    _start, _end, usize, crc = struct.unpack_from("<QQQI", body, 0)
-    compression, pos = _string(body, 28)
-    (n,) = struct.unpack_from("<Q", body, pos)
-    data = body[pos + 8:pos + 8 + n]
-    if len(data) != n:
-        raise ValueError("chunk data runs past its record")
-    if pos + 8 + n != len(body):  # a zeroed header (CRC 0 = unchecked) would read as an empty chunk
-        raise ValueError("chunk data does not fill its record")
-    if usize > MAX_CHUNK_BYTES or usize > MAX_CHUNK_RATIO * max(n, 1):
-        raise ValueError(f"declares {usize} bytes uncompressed from {n}, more than a chunk may hold "
-                         f"({MAX_CHUNK_BYTES >> 20} MiB, {MAX_CHUNK_RATIO}:1)")
-    if compression == "zstd":
-        declared = zstandard.frame_content_size(data)
-        if declared not in (-1, usize):  # else zstandard would allocate what the frame declares
-            raise ValueError(f"zstd frame declares {declared} bytes, the chunk {usize}")
-        raw = _zstd().decompress(data, max_output_size=usize)
-    elif compression == "lz4":
-        import lz4.frame  # only files from other tools use it
-
-        raw = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=usize + 1)
-    elif compression == "":
-        raw = bytes(data)
-    else:
-        raise ValueError(f"unknown chunk compression {compression[:40]!r}")
-    if len(raw) != usize:
-        raise ValueError("chunk size does not match its header")
-    if crc and zlib.crc32(raw) != crc:
-        raise ValueError("chunk CRC mismatch")
-    return raw
 
 
 def _walk_records(scan: Scan, raw: bytes, start: int, stop: int, messages: list[int]) -> None:
     """Walk records in ``raw[start:stop]``: message offsets into ``messages``, the rest parsed."""
-    pos, unpack = start, _REC.unpack_from
+    pos, unpack = start, REC.unpack_from
     while pos < stop:
         op, length = unpack(raw, pos)
         nxt = pos + 9 + length
@@ -227,7 +153,7 @@ def _chunk_messages(scan: Scan, chunk: _Chunk) -> np.ndarray:
 def _record(result: Scan, op: int, pos: int, body: memoryview) -> None:
     try:
         if op == OP_CHUNK:
-            result._chunks.append(_Chunk(pos, _decompress(body)))
+            result._chunks.append(_Chunk(pos, decompress(body)))
         elif op == OP_MESSAGE_INDEX and result._chunks:
             (channel,) = struct.unpack_from("<H", body, 0)
             (n,) = struct.unpack_from("<I", body, 2)
@@ -238,8 +164,8 @@ def _record(result: Scan, op: int, pos: int, body: memoryview) -> None:
         elif op in (OP_SCHEMA, OP_CHANNEL):
             _schema_or_channel(result, op, body)
         elif op == OP_METADATA:
-            name, p = _string(body, 0)
-            result.metadata.append((name, _map(body, p)[0]))
+            name, p = string(body, 0)
+            result.metadata.append((name, map_(body, p)[0]))
         elif op == OP_DATA_END:
             result.complete = True
     except (ValueError, OverflowError, struct.error, UnicodeDecodeError, zstandard.ZstdError, RuntimeError) as exc:
@@ -257,7 +183,7 @@ def _resync(buf: memoryview, raw: mmap.mmap, start: int) -> int | None:
         (length,) = struct.unpack_from("<Q", buf, pos + 1)
         if 40 <= length <= size - pos - 9:
             try:
-                _decompress(buf[pos + 9:pos + 9 + length])
+                decompress(buf[pos + 9:pos + 9 + length])
                 return pos
             except Exception:
                 pass
@@ -273,7 +199,7 @@ def _walk(buf: memoryview, raw: mmap.mmap, result: Scan, strict: bool) -> None:
                 return  # the closing magic
             if pos + 9 > size:
                 raise Damaged(pos, "truncated record header")
-            op, length = _REC.unpack_from(buf, pos)
+            op, length = REC.unpack_from(buf, pos)
             nxt = pos + 9 + length
             if op == 0 or op > 0x11 or nxt > size:
                 raise Damaged(pos, "truncated record" if nxt > size and 0 < op <= 0x11 else f"unknown record opcode {op:#x}")
