@@ -20,9 +20,12 @@ import numpy as np
 import zstandard
 
 from pipeline.errors import UserError
-from pipeline.recording.records import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_MESSAGE, OP_MESSAGE_INDEX,
+from pipeline.recording.records import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_FOOTER, OP_MESSAGE, OP_MESSAGE_INDEX,
                                         OP_METADATA, OP_SCHEMA, REC, decompress, map_, string)
 
+#: Footer, ChunkIndex, AttachmentIndex, Statistics, MetadataIndex, SummaryOffset: records that
+#: MCAP puts only after DataEnd, so one before it is damage, not a record to skip.
+SUMMARY_ONLY = frozenset((OP_FOOTER, 0x08, 0x0A, 0x0B, 0x0D, 0x0E))
 MESSAGE_HEADER = 31  # opcode 1, length 8, channel 2, sequence 4, log_time 8, publish_time 8
 _HEADER = np.dtype({"names": ["length", "channel", "sequence", "log_time", "publish_time"],
                     "formats": ["<u8", "<u2", "<u4", "<u8", "<u8"], "offsets": [1, 9, 11, 15, 23], "itemsize": MESSAGE_HEADER})
@@ -203,6 +206,8 @@ def _walk(buf: memoryview, raw: mmap.mmap, result: Scan, strict: bool) -> None:
             nxt = pos + 9 + length
             if op == 0 or op > 0x11 or nxt > size:
                 raise Damaged(pos, "truncated record" if nxt > size and 0 < op <= 0x11 else f"unknown record opcode {op:#x}")
+            if op in SUMMARY_ONLY and not result.complete:  # a chunk's opcode with one bit flipped, say
+                raise Damaged(pos, f"a summary record (opcode {op:#x}) in the data section")
             _record(result, op, pos, buf[pos + 9:nxt])
             prev, pos = pos, nxt
         except Damaged as exc:
