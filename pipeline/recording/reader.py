@@ -22,7 +22,6 @@ from pipeline.layout import Layout
 from pipeline.recording import schemas as S
 from pipeline.recording.scan import MESSAGE_HEADER, Scan, scan, strided
 from pipeline.recording.writer import SESSION_METADATA
-from pipeline.rotations import quat_to_euler
 
 
 @dataclass(frozen=True)
@@ -46,6 +45,8 @@ class Recording:
         b = self.imu[site]
         full_width = {q: getattr(b, q, None) for q in spec.quantities if q != "euler"}
         if spec.has("euler"):  # stored as quaternions; converted once per site
+            from pipeline.rotations import quat_to_euler  # scipy: only a reader of euler pays for it
+
             full_width["euler"] = None if b.quat is None else quat_to_euler(b.quat)
         names, columns = [], []
         for c in spec.channels:

@@ -14,7 +14,7 @@ from pipeline.errors import UserError
 from pipeline.fileio import write_new
 from pipeline.recording.reader import restore_channels
 from pipeline.recording.scan import scan
-from pipeline.recording.writer import INDEXES, SESSION_METADATA
+from pipeline.recording.writer import EXTENT_METADATA, INDEXES, SESSION_METADATA
 
 
 @dataclass(frozen=True)
@@ -45,7 +45,8 @@ def recover(broken: str | Path, out: str | Path) -> Recovered:
             channel_ids = {cid: w.register_channel(topic, enc, schema_ids.get(sid, 0), meta)
                            for cid, (sid, topic, enc, meta) in sorted(result.channels.items())}
             for name, meta in result.metadata:
-                w.add_metadata(name, meta)
+                if name != EXTENT_METADATA:  # the original's may span chunks that are not kept
+                    w.add_metadata(name, meta)
             w.flush()
             channel, seq, log, pub = result.channel, result.sequence, result.log_time, result.publish_time
             ends = set((np.flatnonzero(np.diff(result.chunk_of)) + 1).tolist())

@@ -26,9 +26,9 @@ from pipeline import __version__
 from pipeline.errors import UserError
 from pipeline.frames import Annotation, Batch, ImuBatch, UwbBatch
 from pipeline.layout import Layout
+from pipeline.recording import EXTENT_METADATA, SESSION_METADATA
 from pipeline.recording import schemas as S
 
-SESSION_METADATA = "hri.session"
 FLUSH_NS = 1_000_000_000  # of recorded time: the same input gives the same bytes
 LIVE_FLUSH_NS = 500_000_000  # of wall clock, live: half the promised second, the rest is reading
 UWB_FRAME = "cell"
@@ -86,6 +86,7 @@ class RecordingWriter:
         self._last_flush_wall = time.monotonic_ns()
         self._last_flush_stamp: int | None = None
         self._pending = False
+        self._stamps: dict[int, tuple[int, int]] = {}  # site channel -> first, last device stamp
         self.frames = 0
         self.closed = False
 
@@ -95,6 +96,11 @@ class RecordingWriter:
         return sorted(rows + [(self._uwb[0], "/uwb/tag", S.POINT), (self._ann, "/hri/annotation", S.ANNOTATION)])
 
     # -- encoding -----------------------------------------------------------------------
+    def _stamped(self, channel: int, stamp_ns: np.ndarray) -> None:
+        lo, hi = int(stamp_ns.min()), int(stamp_ns.max())
+        first, last = self._stamps.get(channel, (lo, hi))
+        self._stamps[channel] = (min(first, lo), max(last, hi))
+
     def _imu_messages(self, b: ImuBatch) -> list[tuple[int, int, int, bytes]]:
         out = []
         n = len(b)
@@ -110,12 +116,14 @@ class RecordingWriter:
             rec["orientation_cov"] = _covariance_flag(n, b.quat is not None)
             rec["gyr_cov"] = _covariance_flag(n, b.gyr is not None)
             rec["acc_cov"] = _covariance_flag(n, b.acc is not None)
+            self._stamped(channel, b.stamp_ns)
             out += zip([channel] * n, b.stamp_ns.tolist(), b.log_ns.tolist(), S.encode_records(dtype, b.site, rec))
         if b.mag is not None and b.site in self._mag:
             channel, dtype = self._mag[b.site]
             rec = np.zeros(n, dtype=dtype)
             rec["sec"], rec["nanosec"] = S.split_ns(b.stamp_ns)
             rec["v"] = b.mag
+            self._stamped(channel, b.stamp_ns)
             out += zip([channel] * n, b.stamp_ns.tolist(), b.log_ns.tolist(), S.encode_records(dtype, b.site, rec))
         return out
 
@@ -201,13 +209,24 @@ class RecordingWriter:
         self._last_flush_wall = time.monotonic_ns()
         self._pending = False
 
+    def _extent(self) -> dict[str, str]:
+        """The first and last device stamp of the sites' frames, as the reader measures them:
+        a site's stamps are its Imu channel's, or its MagneticField channel's if it has no Imu."""
+        spans = [self._stamps.get(imu) or self._stamps.get(self._mag.get(site, (None,))[0])
+                 for site, (imu, _) in self._imu.items()]
+        spans += [self._stamps.get(mag) for site, (mag, _) in self._mag.items() if site not in self._imu]
+        spans = [s for s in spans if s]
+        return {"start_ns": str(min((s[0] for s in spans), default=0)), "stop_ns": str(max((s[1] for s in spans), default=0))}
+
     def close(self) -> None:
-        """Write the summary and footer, fsync and close; safe to call twice."""
+        """Write the extent, the summary and the footer, fsync and close; safe to call twice."""
         if self.closed:
             return
         self.closed = True
         with self._naming_errors():
             try:
+                self._mcap.flush()  # the last chunk first: the extent record follows every frame
+                self._mcap.add_metadata(EXTENT_METADATA, self._extent())
                 self._mcap.finish()
                 self._file.flush()
                 os.fsync(self._file.fileno())
