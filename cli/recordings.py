@@ -18,29 +18,59 @@ app = typer.Typer(help="List, inspect, import, export and recover recordings.", 
 
 @app.command("ls")
 def ls() -> None:
-    """List the workspace's recordings with subject, protocol and duration.
+    """List the workspace's recordings: path, subject, protocol, duration, frames, state.
+
+    Reads each file's summary, not its frames, so it is fast on any workspace; duration
+    (mm:ss) and frames are what `recordings info` measures. Paths are relative to the current
+    directory and never shortened, one recording a line, so they can be copied or piped.
 
     Example: hri recordings ls
     """
-    from pipeline.recording.reader import read_recording
-    from pipeline.recording.stats import summarize
+    from pipeline.recording.listing import describe, parts
 
     ws = workspace()
     paths = ws.all_recordings()
     if not paths:
         console.print(f"no recordings under {ws.recordings}")
         return
-    table = Table("recording", "subject", "protocol", "duration", "frames", "status")
-    for path in paths:
-        try:
-            info = summarize(read_recording(path))
-            frames = max((s["frames"] for s in info["sites"].values()), default=0)
-            table.add_row(str(path.relative_to(ws.root)), info["subject"], info["protocol"],
-                          f"{info['duration_s']:.0f} s", str(frames), "ok")
-        except UserError as exc:
-            table.add_row(str(path.relative_to(ws.root)), "", "", "", "", f"damaged: {str(exc).split(';')[0].split(': ', 1)[-1]}",
-                          style="red")
-    console.print(table)
+    rows = [describe(p) for p in paths]
+    part = parts(rows)
+    lines = [("recording", "subject", "protocol", "duration", "frames", "state")]
+    lines += [(_copyable(r.path), _cell(r.subject), _cell(r.protocol), "-" if r.duration_s is None else _clock(r.duration_s),
+               "-" if r.frames is None else str(r.frames), _state(r.state, r.problem, part.get(r.path))) for r in rows]
+    widths = [max(len(line[i]) for line in lines) for i in range(5)]
+    for line in lines:
+        echo("  ".join(cell.ljust(w) for cell, w in zip(line, widths)) + "  " + line[5])
+    for r in rows:  # on stderr: the listing itself stays one recording a line for pipes
+        if r.state == "unclosed":
+            echo(f"{_copyable(r.path)} was never closed (recorder killed, file cut short); to copy what is intact "
+                 f"into a closed file: hri recordings recover {_copyable(r.path)} --out NEW.mcap", err=True)
+
+
+def _copyable(path: Path) -> str:
+    """``path`` relative to the current directory, or absolute when it is outside it."""
+    real = path.resolve()
+    return str(real.relative_to(Path.cwd())) if real.is_relative_to(Path.cwd()) else str(real)
+
+
+def _cell(text: str) -> str:
+    """Text from a file as one column: its whitespace runs (tabs, newlines) one space; '-' if empty."""
+    return " ".join(text.split()) or "-"
+
+
+def _clock(seconds: float) -> str:
+    """mm:ss, or h:mm:ss from an hour on, to the nearest second."""
+    minutes, s = divmod(round(seconds), 60)
+    h, m = divmod(minutes, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m:02d}:{s:02d}"
+
+
+def _state(state: str, problem: str, part: int | None) -> str:
+    """What the listing says of a file: ok or damaged, and which part of a resumed session it is."""
+    from pipeline.errors import clip
+
+    said = {"ok": "ok", "unclosed": "damaged: never closed (hri recordings recover)"}.get(state, f"damaged: {clip(problem, 120)}")
+    return said + (f", part {part} (resumed)" if part else "")
 
 
 @app.command("info")
