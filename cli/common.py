@@ -44,6 +44,21 @@ def echo(text: object, err: bool = False) -> None:
     print(shown(text), file=sys.stderr if err else sys.stdout)
 
 
+def report(markdown: str) -> None:
+    """A Markdown report on stdout: on a terminal rendered by rich (headings, lists, pipe tables;
+    the reports' ``<sub>`` intervals dim), to a pipe or file the Markdown as it is."""
+    if not console.is_terminal:
+        echo(markdown)
+        return
+    from rich.markdown import Markdown  # markdown-it: imported only when a report is shown
+    from rich.theme import Theme
+
+    # rich's Markdown styles <kbd> and drops other inline HTML, so the intervals go as <kbd>, shown dim
+    text = shown(markdown).replace("<sub>", "<kbd>").replace("</sub>", "</kbd>")
+    with console.use_theme(Theme({"markdown.kbd": "dim"})):
+        console.print(Markdown(text, hyperlinks=False))
+
+
 console = _Console()
 err_console = _Console(stderr=True)
 
@@ -64,13 +79,29 @@ def params() -> Params:
     return Params.load(workspace().root)
 
 
+#: The lists that, in a workspace without params.yaml that holds none of their default subjects
+#: (the paper's A..G), stand for every subject there is: ``hri record --subject H`` then ``hri train``.
+EVERYONE_BY_DEFAULT = ("subjects.train", "subjects.all")
+
+
 def known_subject_list(option: str | None, flag: str, key: str | None, present: Iterable[str], holding: str) -> list[str]:
     """The subject ids of a comma-separated option, else of params.yaml's list ``key``, each checked
     against the subjects the workspace holds (:func:`~pipeline.workspace.known_subjects`): a
     mistyped or empty one is one line, before anything runs."""
+    present = sorted(set(present))
     if option is None and key is not None:
-        return known_subjects(params().get(key), present, f"params.yaml {key}", holding)
+        p = params()
+        if p.source == "defaults" and key in EVERYONE_BY_DEFAULT and present and not set(p.get(key)) & set(present):
+            console.print(f"{flag}: {', '.join(present)}, every subject {holding} (no params.yaml names {key})", soft_wrap=True)
+            return present
+        return known_subjects(p.get(key), present, f"params.yaml {key}", holding)
     return known_subjects([check_subject(s) for s in (option or "").split(",") if s], present, flag, holding)
+
+
+def say_kept(line: str | None) -> None:
+    """What a command replaced and where the previous run is kept (:meth:`~pipeline.history.Kept.line`), if anything was."""
+    if line:
+        console.print(line, soft_wrap=True)
 
 
 def frame_range(text: str, option: str) -> tuple[int, int]:

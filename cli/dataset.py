@@ -7,9 +7,8 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.common import console, known_subject_list, params, progress, whole_or_auto, workspace
+from cli.common import console, known_subject_list, params, progress, say_kept, whole_or_auto, workspace
 from pipeline.errors import UserError
-from pipeline.workspace import Workspace
 
 app = typer.Typer(help="Build and inspect the classifier datasets.", no_args_is_help=True)
 
@@ -51,25 +50,17 @@ def build_cmd(
     plan = plan_datasets(ws, params(), options)
     with progress(transient=True) as bar:
         task = bar.add_task("features", total=len(plan.recordings))
-        written = build_datasets(ws, plan, lambda: bar.advance(task))
-    for ds, path in written:
+        built = build_datasets(ws, plan, lambda: bar.advance(task))
+    for kind, why in built.empty:
+        console.print(f"{kind}: no samples ({why}); not written")
+    for ds, path in built.written:
         rejects = ds.columns.get("label", []).count(datasets.NONE)
         console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features -> {path}"
                       + (f" ({rejects} of them {datasets.NONE}: blocks of work and transitions)" if rejects else ""))
     if plan.segmentation == "order":
-        used = len(set(written[0][0].columns["recording"]))
+        used = len(set(built.written[0][0].columns["recording"]))
         console.print(f"{used} of {len(plan.recordings)} recordings were cut into exactly {len(plan.order)} dynamic blocks and give samples")
-        _warn_other(ws, "sg")
-
-
-def _warn_other(ws: Workspace, kind: str) -> None:
-    """Say so when an earlier dataset of the other kind is left beside the one just written."""
-    from pipeline.artifacts import dataset_path
-
-    stale = dataset_path(ws, kind)
-    if stale.is_file():
-        console.print(f"note: {stale} is from an earlier build; hri train, eval and export use it too "
-                      "(remove it to work on this dataset alone)")
+    say_kept(built.kept)
 
 
 @app.command("import")
@@ -86,7 +77,8 @@ def import_cmd(
     Example: hri dataset import ../shared/datasets/uc2017-static/dataset/SG24_dataset.h5 --variant glove
     """
     from pipeline import datasets, uc2017
-    from pipeline.artifacts import dataset_path
+    from pipeline.artifacts import KINDS, dataset_path
+    from pipeline.history import keeping
 
     if format != "uc2017":
         raise UserError(f"unknown dataset format {format!r} (known: uc2017)")
@@ -94,9 +86,10 @@ def import_cmd(
         raise UserError(f"--variant must be one of {', '.join(uc2017.VARIANTS)}, got {variant!r}")
     ws = workspace()
     ds = uc2017.features(uc2017.read_uc2017(path), variant)
-    out = datasets.write(ds, dataset_path(ws, ds.kind))
+    with keeping(ws.root, "dataset-import", [dataset_path(ws, k) for k in KINDS]) as kept:
+        out = datasets.write(ds, dataset_path(ws, ds.kind))
     console.print(f"{ds.kind}: {len(ds.x)} samples x {ds.x.shape[1]} features of {len(set(ds.columns['subject']))} subjects -> {out}")
-    _warn_other(ws, "dg")
+    say_kept(kept.line())
 
 
 @app.command("info")

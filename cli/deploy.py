@@ -47,11 +47,16 @@ def _show(entry: dict[str, Any]) -> None:
         console.print(*parts, highlight=False)
 
 
-def _ready(url: str | None) -> None:
-    """The runtime is assembled: from now on SIGTERM stops it; say where the screen is."""
+def _ready(url: str | None, scripted: bool, simulated: bool) -> None:
+    """The runtime is assembled: from now on SIGTERM stops it; say where the screen is and, for a
+    run no script ends, how to end it and (simulated) that the worker will not move by itself."""
     signal.signal(signal.SIGTERM, _interrupt)
     if url is not None:
         console.print(f"screen: {url}", highlight=False)
+    if not scripted:
+        console.print("Ctrl-C stops the robot and ends the run", highlight=False)
+    if simulated and not scripted:
+        console.print("simulated worker: waits at the bench, no gestures (try --script bring-tool)", highlight=False)
 
 
 def deploy_cmd(
@@ -60,11 +65,12 @@ def deploy_cmd(
     driver: str | None = typer.Option(None, "--driver", help="Tech-MCS SDK adapter, package.module:Class."),
     uwb: str | None = typer.Option(None, "--uwb", help="The cell's KIO UWB tag, tcp://HOST:PORT or serial:///dev/ttyUSB0?baud=115200."),
     subject: str | None = typer.Option(None, "--subject", help="The simulated worker (default: the script's, else A)."),
-    robot: str = typer.Option("sim", "--robot", help="sim (pybullet iiwa 7 R800), kst://HOST[:PORT][?mode=servo|ptp] (KST 1.7 server; mode found at connect) or dry."),
+    robot: str = typer.Option("sim", "--robot", help="sim (pybullet iiwa 7 R800, needs hri\\[sim]), kst://HOST[:PORT][?mode=servo|ptp] (KST 1.7 server; mode found at connect) or dry."),
     tasks: str = typer.Option("cell", "--tasks", help="Task tree and taught poses (YAML, or the built-in cell)."),
     gestures: str = typer.Option("default", "--gestures", help="Command-to-gesture mapping (YAML, or the built-in default)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds (default: the bundle's)."),
-    script: Path | None = typer.Option(None, "--script", help="A worker script (scenarios/*.yaml): the simulated worker acts it out, deploy ends with it."),
+    script: Path | None = typer.Option(None, "--script", help="A worker script, built in (bring-tool, stop-during-motion, soak) or a YAML path: "
+                                         "the simulated worker acts it out, deploy ends with it."),
     sequence: bool = typer.Option(False, "--sequence", help="Sequence mode: the tasks' preset sequence, each started with NEXT, no validation."),
     speech: str = typer.Option("auto", "--speech", help="espeak, none, or auto (espeak when running in real time)."),
     screen: str = typer.Option("web", "--screen", help="web (a page on 127.0.0.1) or none."),
@@ -91,7 +97,7 @@ def deploy_cmd(
     sim and dry run an unsigned one with a warning. The transcript logs every recognised
     gesture, PRTM transition, spoken line and robot command; the summary gives latencies.
 
-    Example: hri deploy --script scenarios/bring-tool.yaml --snapshot artifacts/deploy/iiwa.png
+    Example: hri deploy --script bring-tool --snapshot artifacts/deploy/iiwa.png
     Example: hri deploy artifacts/bundles/hri-1.0.0.onnx --source techmcs:COM3 --driver lab.sdk:Hub --uwb tcp://10.0.0.5:7000 --robot kst://172.31.1.147
     """
     from pipeline.runtime.launch import DeployOptions, deploy
@@ -99,7 +105,8 @@ def deploy_cmd(
     options = DeployOptions(bundle, source, driver, uwb, subject, robot, tasks, gestures, calibration, script, sequence, speech,
                             screen, screen_port, record, log, snapshot, realtime, duration, zone, seed, tuple(trust), allow_unsigned,
                             early_end, merge)
-    result = deploy(workspace(), options, on_log=_show, on_ready=_ready, on_warning=_warn)
+    result = deploy(workspace(), options, on_log=_show, on_ready=lambda url: _ready(url, script is not None, source == "sim"),
+                    on_warning=_warn)
     if result.interrupted:
         console.print("interrupted: robot stopped")
     summary = result.summary
@@ -112,3 +119,5 @@ def deploy_cmd(
     if result.recording is not None:
         console.print(f"recording: {result.recording}")
     echo(result.log)
+    if result.interrupted:
+        raise typer.Exit(130)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, echo, frame_range, known_subject_list, params, progress, workspace
+from cli.common import console, echo, frame_range, known_subject_list, params, progress, report, say_kept, workspace
 from pipeline.errors import UserError
 from pipeline.workspace import check_subject
 
@@ -55,18 +55,16 @@ def calibrate_cmd(
     else:
         owners = [subject] if recording else calibration_owners(p, subject)
     motion = motion_params(p, w, k_s, population, mutation, generations, seed, min_dynamic_s)
-    cal, out = make_calibration(ws, subject, motion, owners, recording or (), blocks,
-                                frame_range(w_range, "--w-range") if w_range else None)
+    cal, out, kept = make_calibration(ws, subject, motion, owners, recording or (), blocks,
+                                      frame_range(w_range, "--w-range") if w_range else None, plot)
     what = "calibration error" if blocks is None else f"recordings not cut into {blocks} blocks"
     console.print(f"subject {subject}: {len(cal.features)} features, {what} {100 * cal.error:.1f} % after "
                   f"{motion.generations} generations (best fitness at first {100 * cal.history[0]:.1f} %), w = {cal.params.w}")
     for name, value in zip(cal.features, cal.thresholds):
         console.print(f"  {name:<24} t0 = {value:.4f}")
     if plot:
-        from pipeline.plots.segments import convergence_figure
-        from pipeline.plots import save_figure
-
-        console.print(save_figure(convergence_figure(cal), out.with_suffix(".png")))
+        console.print(out.with_suffix(".png"))
+    say_kept(kept)
     echo(out)
 
 
@@ -85,24 +83,27 @@ def segment_cmd(
     """
     from pipeline.recording.reader import read_recording
     from pipeline.segmentation.session import segment
-    from pipeline.segmentation.store import calibration_path, load_calibration, segment_calibration, write_segments
+    from pipeline.history import keeping
+    from pipeline.segmentation.store import calibration_path, load_calibration, segment_calibration, segments_path, write_segments
 
     ws = workspace()
     paths = recordings or ws.all_recordings()
     if not paths:
         raise UserError(f"no recordings under {ws.recordings}")
     shared, fixed = params().get("dataset.calibration"), load_calibration(calibration) if calibration else None
-    with progress(transient=True) as bar:  # each recording's line stays; an error is then the last line
+    with progress(transient=True) as bar, keeping(ws.root, "segment") as kept:  # each recording's line stays; an error is then the last line
         task = bar.add_task("segment", total=len(paths))
         for path in paths:
             rec = read_recording(path)
             used = calibration or segment_calibration(ws, rec.subject, shared)
             table, blocks = segment(rec, fixed or load_calibration(used))
+            kept.add(segments_path(ws, rec))
             out = write_segments(ws, rec, table, blocks)
             why = "" if calibration or used == calibration_path(ws, rec.subject) else f", as {rec.subject} has no calibration of their own"
             bar.console.print(f"{path}: {int(blocks.dynamic.sum())} dynamic, {int((~blocks.dynamic).sum())} static blocks "
                               f"with {used}{why} -> {out}")
             bar.advance(task)
+    say_kept(kept.line())
 
 
 def eval_segmentation(
@@ -121,9 +122,10 @@ def eval_segmentation(
 
     Example: hri eval segmentation --subjects A,B,C,D,E,F,G --experts A,B
     """
-    from pipeline.recording.select import newest_with
-    from pipeline.segmentation.evaluation import steps, table1, write_reports
+    from pipeline.history import keeping
     from pipeline.prepare import motion_params
+    from pipeline.recording.select import newest_with
+    from pipeline.segmentation.evaluation import report_outputs, steps, table1, write_reports
 
     ws, p = workspace(), params()
     recorded = ws.subjects()
@@ -136,6 +138,9 @@ def eval_segmentation(
         result = table1(sessions, experts_list, motion, tolerance=p.pick(tolerance, "segmentation.tolerance"),
                         on_progress=lambda: bar.advance(task))
     result["recordings"] = {s: str(r.path) for s, r in sessions.items()}
-    text, md = write_reports(result, ws.artifacts / "reports")
-    echo(text)
+    folder = ws.artifacts / "reports"
+    with keeping(ws.root, "eval-segmentation", report_outputs(folder)) as kept:
+        text, md = write_reports(result, folder)
+    report(text)
+    say_kept(kept.line())
     echo(md)

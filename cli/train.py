@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.common import console, echo, known_subject_list, params, progress, workspace
+from cli.common import console, echo, known_subject_list, params, progress, report, say_kept, workspace
 from pipeline.errors import UserError
 
 
@@ -39,6 +39,7 @@ def train_cmd(
     """
     from pipeline.artifacts import dataset_path, dataset_subjects, workspace_datasets
     from pipeline.fileio import sha256_file
+    from pipeline.history import keeping
     from pipeline.models import store
     from pipeline.prepare import training_steps
     from pipeline.training import METHODS, STORABLE, fit_head, labels, select
@@ -72,10 +73,12 @@ def train_cmd(
     record = {"subjects": names, "params": vars(params_), "feature_spec": first.meta.get("spec"),
               "eta": found["dg"].meta["eta"] if "dg" in found else None,
               "datasets": {k: sha256_file(dataset_path(ws, k)) for k in found}}
-    out = store.save(heads, folder, record)
+    with keeping(ws.root, "train", [folder]) as kept:
+        out = store.save(heads, folder, record)
     for h in heads:
         extra = f", {h.model.n_iter_} iterations" if h.method == "mlp" else ""
         console.print(f"{h.kind.upper()} {h.method}: {len(h.classes)} classes in {h.fit_seconds:.2f} s{extra}")
+    say_kept(kept.line("trained", store.trained_on(kept.previous(folder))))
     echo(out)
 
 
@@ -88,6 +91,8 @@ def eval_cmd(
     seed: int | None = typer.Option(None, "--seed", help="Seed of every model (eval.seed)."),
     methods: str = typer.Option("mlp,svm", "--methods", help="Heads to evaluate besides the baselines, comma-separated: "
                                 "mlp, svm (the paper's), cnn (DG only: a small 1-D convolutional net)."),
+    bundle: Path | None = typer.Option(None, "--bundle", help="Evaluate this bundle's own heads (the deployed file, in ONNX Runtime) "
+                                       "instead of training models: -> artifacts/reports/eval-bundle-<version>.{md,json}."),
 ) -> None:
     """Table 2: SG and DG accuracy per subject for MLP and SVM, with the baselines.
 
@@ -97,12 +102,16 @@ def eval_cmd(
     eval.json, metrics.json and confusion/ (DVC confusion data and PNGs).
 
     Example: hri eval --leave-subject-out
+    Example: hri eval --bundle artifacts/bundles/hri-1.0.0.onnx --subjects C,D
     """
     if ctx.invoked_subcommand is not None:
         return
+    if bundle is not None:
+        return eval_bundle(ctx, bundle, subjects)
     from pipeline.artifacts import composed_samples, dataset_subjects, workspace_datasets
     from pipeline.evaluation import classification
-    from pipeline.evaluation.outputs import write_reports
+    from pipeline.evaluation.outputs import report_outputs, write_reports
+    from pipeline.history import keeping
     from pipeline.training import STORABLE
 
     ws = workspace()
@@ -118,16 +127,19 @@ def eval_cmd(
     params_ = train_params(None, p.pick(seed, "eval.seed"))
     baselines = p.pick(baselines, "eval.baselines")
     with progress(transient=True) as bar:
-        task = bar.add_task("eval", total=None)
-        tick = lambda what: bar.update(task, description=what, advance=1)  # noqa: E731
+        task = bar.add_task("eval", total=None)  # the pipeline gives the total with the first tick
+        tick = lambda what, total: bar.update(task, description=what, total=total, advance=1)  # noqa: E731
         if leave_subject_out:
             result = classification.leave_subject_out(found, tested, params=params_, baselines=baselines,
                                                       composed=composed, on_progress=tick, methods=chosen)
         else:
             result = classification.table2(found, train_subjects, tested, params=params_, baselines=baselines,
                                            composed=composed, on_progress=tick, methods=chosen)
-    text, md = write_reports(result, ws.artifacts / "reports", leave_subject_out)
-    echo(text)
+    folder = ws.artifacts / "reports"
+    with keeping(ws.root, "eval", report_outputs(folder, leave_subject_out)) as kept:
+        text, md = write_reports(result, folder, leave_subject_out)
+    report(text)
+    say_kept(kept.line())
     echo(md)
 
 
@@ -166,6 +178,8 @@ def eval_stream(
     Example: hri eval stream --leave-subject-out
     """
     from pipeline.evaluation.heldout import Recipe
+    from pipeline.evaluation.outputs import stream_outputs
+    from pipeline.history import keeping
     from pipeline.evaluation.streamrun import StreamRun, StreamSetup, plan, run
     from pipeline.runtime.recognizer import RecognizerConfig
     from pipeline.runtime.tasks import load_mapping
@@ -180,9 +194,50 @@ def eval_stream(
     if model is not None and model not in STORABLE:
         raise UserError(f"--model must be one of {', '.join(STORABLE)}, got {model!r}")
     recipe = Recipe(p.pick(model, "export.model"), train_params(None, seed), p.get("dataset.calibration")) if leave_subject_out else None
-    checked = plan(workspace(), StreamRun(tuple(recordings or ()), bundle, setup, recipe, timelines))
-    with progress(transient=True) as bar:
+    ws = workspace()
+    checked = plan(ws, StreamRun(tuple(recordings or ()), bundle, setup, recipe, timelines))
+    with progress(transient=True) as bar, keeping(ws.root, "eval-stream", stream_outputs(ws.artifacts / "reports", leave_subject_out)) as kept:
         task = bar.add_task("stream", total=len(checked.recordings))
         text, md = run(checked, lambda what: bar.update(task, description=what, advance=1))
-    echo(text)
+    report(text)
+    say_kept(kept.line())
+    echo(md)
+
+
+#: ``hri eval``'s options (parameter: flag) that make models of its own, which ``--bundle`` does not.
+TRAINING_OPTIONS = {"train": "--train", "leave_subject_out": "--leave-subject-out", "methods": "--methods",
+                    "baselines": "--baselines", "seed": "--seed"}
+
+
+def eval_bundle(ctx: typer.Context, path: Path, subjects: str | None) -> None:
+    """``hri eval --bundle``: the bundle's own heads on ``subjects`` (default: every subject there
+    are samples of) -> eval-bundle-<version>.{md,json}; one line if ``ctx`` has options that train models."""
+    from pipeline.evaluation import bundled
+    from pipeline.history import keeping
+    from pipeline.runtime import load_bundle
+
+    given = [flag for name, flag in TRAINING_OPTIONS.items()
+             if getattr(ctx.get_parameter_source(name), "name", None) == "COMMANDLINE"]  # typer's own click: by name
+    if given:
+        raise UserError(f"--bundle evaluates the bundle's own heads, trained already: it does not go with {', '.join(given)}")
+    ws, bundle = workspace(), load_bundle(path)
+    where = bundled.testable(ws, bundle)
+    names = known_subject_list(subjects, "--subjects", None, where.subjects, where.holding) if subjects else where.subjects
+    if not names:
+        raise UserError(f"no subject to evaluate {path} on: no datasets or recordings in {ws.root}")
+    echo(f"bundle {bundle.version} ({path}, sha256 {bundle.manifest['content_sha256'][:16]}…)")
+    trained = [s for s in names if s in bundle.manifest.get("training", {}).get("subjects", [])]
+    if trained:
+        echo(f"hri: warning: {','.join(trained)} trained this bundle's heads: their figures are training figures, not a test", err=True)
+    if where.datasets is not None:
+        samples, source = bundled.samples_of(ws, bundle, where, names)
+    else:  # cut from the recordings: a while
+        with progress(transient=True) as bar:
+            task = bar.add_task("features", total=None)
+            samples, source = bundled.samples_of(ws, bundle, where, names, lambda total: bar.update(task, total=total, advance=1))
+    folder = ws.artifacts / "reports"
+    with keeping(ws.root, "eval-bundle", bundled.report_outputs(folder, bundle.version)) as kept:
+        text, md = bundled.write_reports(bundled.evaluate(bundle, samples, source), folder)
+    say_kept(kept.line())
+    report(text)
     echo(md)

@@ -20,7 +20,8 @@ from pipeline.params import Params
 from pipeline.recording.reader import Recording, read_recording
 from pipeline.recording.select import gesture_recordings, newest_with
 from pipeline.segmentation.session import Calibration, MotionParams, calibrate, calibrate_by_count
-from pipeline.segmentation.store import calibration_path, save_calibration
+from pipeline.history import keeping
+from pipeline.segmentation.store import calibration_outputs, calibration_path, save_calibration
 from pipeline.workspace import Workspace
 
 CALIBRATION_KINDS = {"calibration-static", "calibration-motion"}
@@ -43,10 +44,12 @@ def calibration_owners(p: Params, subject: str) -> list[str]:
 
 def make_calibration(ws: Workspace, subject: str, motion: MotionParams, owners: Sequence[str],
                      recordings: Sequence[Path] = (), blocks: int | None = None,
-                     w_range: tuple[int, int] | None = None) -> tuple[Calibration, Path]:
-    """Fit and save the calibration named ``subject``: from ``recordings`` when given, else from
-    the newest calibration blocks of each of ``owners`` (pooled), or with ``blocks`` (block-count
-    fitness) from every recording of theirs."""
+                     w_range: tuple[int, int] | None = None, plot: bool = False) -> tuple[Calibration, Path, str | None]:
+    """Fit and save the calibration named ``subject`` (with ``plot`` its convergence PNG too): from
+    ``recordings`` when given, else from the newest calibration blocks of each of ``owners``
+    (pooled), or with ``blocks`` (block-count fitness) from every recording of theirs. Returns the
+    calibration, its path, and what it replaced (:meth:`~pipeline.history.Kept.line`; the
+    previous files are kept)."""
     if recordings:
         recs = [read_recording(path) for path in recordings]
     elif blocks is not None:
@@ -56,7 +59,9 @@ def make_calibration(ws: Workspace, subject: str, motion: MotionParams, owners: 
     else:
         recs = [newest_with(ws, s, CALIBRATION_KINDS) for s in owners]
     cal = calibrate(recs, subject, motion) if blocks is None else calibrate_by_count(recs, subject, blocks, motion, w_range)
-    return cal, save_calibration(ws, cal)
+    with keeping(ws.root, "calibrate", calibration_outputs(ws, subject)) as kept:
+        out = save_calibration(ws, cal, plot)
+    return cal, out, kept.line()
 
 
 @dataclass(frozen=True)
@@ -86,11 +91,6 @@ class DatasetPlan:
     order: tuple[str, ...]
     none: bool
 
-    @property
-    def kinds(self) -> tuple[str, ...]:
-        """The datasets it writes: the DG alone for order labels (they have no SGs)."""
-        return ("dg",) if self.segmentation == "order" else KINDS
-
 
 def plan_datasets(ws: Workspace, p: Params, options: DatasetOptions = DatasetOptions()) -> DatasetPlan:
     """The recordings (of ``options.subjects``, else every subject recorded), the feature spec fitted
@@ -113,10 +113,38 @@ def plan_datasets(ws: Workspace, p: Params, options: DatasetOptions = DatasetOpt
                        tuple(options.order or ()), none)
 
 
-def build_datasets(ws: Workspace, plan: DatasetPlan, on_progress: Callable[[], None] | None = None) -> list[tuple[datasets.Dataset, Path]]:
-    """Compute the plan's datasets and write them to artifacts/datasets/; each with its path."""
+@dataclass(frozen=True)
+class Built:
+    """What a dataset build wrote (each dataset with its path), the kinds it did not write for want
+    of samples (with why), and what it replaced (:meth:`~pipeline.history.Kept.line`)."""
+
+    written: list[tuple[datasets.Dataset, Path]]
+    empty: list[tuple[str, str]]
+    kept: str | None
+
+
+def build_datasets(ws: Workspace, plan: DatasetPlan, on_progress: Callable[[], None] | None = None) -> Built:
+    """Compute the plan's datasets and write those with samples to artifacts/datasets/. A kind with
+    none is not written, and the previous files of both kinds are kept (:func:`~pipeline.history.keeping`):
+    an older file of a kind not written is moved aside, never read with the new one."""
     built = datasets.build(plan.recordings, plan.spec, plan.segmentation, plan.calibrations, on_progress, plan.order, plan.none)
-    return [(ds, datasets.write(ds, dataset_path(ws, ds.kind))) for ds in built if ds.kind in plan.kinds]
+    if not any(len(ds.x) for ds in built):
+        raise UserError("the recordings gave no samples of either kind; nothing written")
+    written, empty = [], []
+    with keeping(ws.root, "dataset-build", [dataset_path(ws, k) for k in KINDS]) as kept:
+        for ds in built:
+            if len(ds.x):
+                written.append((ds, datasets.write(ds, dataset_path(ws, ds.kind))))
+            else:
+                empty.append((ds.kind, _why_empty(plan, ds.kind)))
+    return Built(written, empty, kept.line())
+
+
+def _why_empty(plan: DatasetPlan, kind: str) -> str:
+    if plan.segmentation == "order":
+        return "--segmentation order labels dynamic blocks only"
+    steps = any(a.kind == kind for r in plan.recordings for a in r.annotations)
+    return f"no {kind.upper()} step gave a block" if steps else f"the recordings have no {kind.upper()} steps"
 
 
 @dataclass(frozen=True)

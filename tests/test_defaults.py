@@ -152,3 +152,17 @@ def test_without_the_experts_recordings_each_subject_is_segmented_with_their_own
     assert code == 0, err
     sg = datasets.load(ws / "artifacts/datasets/sg.parquet")
     assert dict(zip(sg.columns["subject"], sg.columns["calibration"])) == {"A": "A", "B": "B"}
+
+
+def test_without_params_yaml_a_workspace_of_other_subjects_trains_on_all_of_them(tmp_path, monkeypatch, capsys):
+    """``hri record --subject H`` then plain ``hri train``: the paper's default A,B name nobody there."""
+    from cli import common
+
+    monkeypatch.setattr(common.State, "workspace", tmp_path)  # no params.yaml
+    assert common.known_subject_list(None, "--subjects", "subjects.train", ["H", "J", "H"], "in the datasets") == ["H", "J"]
+    assert "--subjects: H, J, every subject in the datasets (no params.yaml names subjects.train)" in capsys.readouterr().out
+    with pytest.raises(UserError, match="params.yaml subjects.train: no subject 'B' in the datasets"):  # A is there: a typo?
+        common.known_subject_list(None, "--subjects", "subjects.train", ["A", "H"], "in the datasets")
+    (tmp_path / "params.yaml").write_text("subjects: {train: [A, B]}\n")  # named on purpose: checked as ever
+    with pytest.raises(UserError, match="no subject 'A'"):
+        common.known_subject_list(None, "--subjects", "subjects.train", ["H"], "in the datasets")

@@ -153,6 +153,10 @@ def _gates(value: Any, where: str) -> None:
         raise Bad(f"{where}.dg_min_s", f"at most dg_max_s ({show(value['dg_max_s'])}), got {show(value['dg_min_s'])}")
 
 
+_FIGURES = record({"accuracy": number(), "wilson": items(number(), 2, 2), "n": integer(0, 2**53), "subjects": items(text())},
+                  {"correct": integer(0, 2**53)})
+
+
 _TOP = record(
     {"format": text(), "format_version": integer(0, 2**31), "version": text(32), "heads": anything, "layout": anything,
      "feature_spec": record({"eta": integer(2, MAX_FEATURES)}), "reference": anything, "content_sha256": sha256},
@@ -160,7 +164,9 @@ _TOP = record(
      "parity": mapping(record({"samples": integer(0, 2**53), "max_abs_diff": number(), "argmax_equal": boolean})),
      "training": record({}, {"subjects": items(text()), "datasets": mapping(sha256), "notes": items(text(1000)),
                              "dataset_mode": text(), "params": anything}),
-     "evaluation": mapping(number()), "producer": mapping(text())})
+     "evaluation": anything, "producer": mapping(text())})
+#: ``evaluation`` by format version: 3 the heads' own figures with their method, 2 hri eval's flat metrics.
+_EVALUATION = {2: mapping(number()), 3: record({"method": text(1000), "heads": mapping(_FIGURES, 2)})}
 
 
 def _heads(manifest: dict[str, Any], kinds: tuple[str, ...]) -> None:
@@ -192,6 +198,8 @@ def check(manifest: dict[str, Any], source: str, kinds: tuple[str, ...]) -> None
 
     try:
         _TOP(manifest, "manifest")
+        if "evaluation" in manifest:
+            _EVALUATION[manifest["format_version"]](manifest["evaluation"], "manifest.evaluation")
         _heads(manifest, kinds)
     except Bad as bad:
         raise UserError(f"{source}: manifest field '{bad.where.removeprefix('manifest.')}': {bad.why}") from None
