@@ -68,24 +68,27 @@ def main() -> None:
 
     try:
         app()
-    except UserError as exc:
-        _error(exc)
-    except OSError as exc:
-        _error(f"disk full while writing {exc.filename or 'a file'}; what was flushed is on disk "
-               f"(recover it with hri recordings recover)" if exc.errno == errno.ENOSPC else
-               f"{exc.filename or ''}{': ' if exc.filename else ''}{exc.strerror or exc}")
-    except KeyboardInterrupt:
-        _interrupted()
-    except SystemExit as exc:
-        if _by_ctrl_c(exc):  # typer turns Ctrl-C into a silent exit 130
+    except BaseException as exc:
+        # Ctrl-C, or what became of it on the way up: typer's silent exit 130, or a library's own
+        # error raised from it (an interrupted import)
+        if _by_ctrl_c(exc):
             _interrupted()
+        if isinstance(exc, UserError):
+            _error(exc)
+        if isinstance(exc, OSError):
+            _error(f"disk full while writing {exc.filename or 'a file'}; what was flushed is on disk "
+                   f"(recover it with hri recordings recover)" if exc.errno == errno.ENOSPC else
+                   f"{exc.filename or ''}{': ' if exc.filename else ''}{exc.strerror or exc}")
         raise
 
 
 def _by_ctrl_c(exc: BaseException | None) -> bool:
-    """Whether a KeyboardInterrupt is among the causes of ``exc``."""
+    """Whether ``exc`` is a KeyboardInterrupt or was raised from one (``raise … from``; for an exit,
+    also while handling one). Not an error met while handling one: deploy's stop of the robot on
+    Ctrl-C can fail, and that failure is what must be said."""
+    exits = isinstance(exc, SystemExit)
     while exc is not None and not isinstance(exc, KeyboardInterrupt):
-        exc = exc.__cause__ or exc.__context__
+        exc = exc.__cause__ or (exc.__context__ if exits else None)
     return exc is not None
 
 

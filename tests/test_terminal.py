@@ -102,21 +102,49 @@ def test_numba_type_safety_warnings_of_the_dtw_are_kept_from_the_user_and_nothin
 def test_ctrl_c_in_a_long_command_is_one_line_exit_130_and_leaves_no_file(tmp_path):
     simulate(tmp_path / "recordings/C/cal.mcap", "C", "calibration")
     env = {k: v for k, v in os.environ.items() if k != "HRI_WORKSPACE"} | {"PYTHONPATH": str(ROOT), "NO_COLOR": "1"}
+    # SIGINT as a terminal gives it: a test run started in the background of a script inherits SIGINT
+    # ignored (POSIX shells do that to background jobs), and so would hri, which then rightly ignores it
     proc = subprocess.Popen([sys.executable, "-m", "cli.app", "calibrate", "--subject", "C", "--generations", "100000"],
-                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 30
     # numpy is loaded only once a command runs (test_startup): from then on the GA is at most a second away
     while proc.poll() is None and "_multiarray_umath" not in Path(f"/proc/{proc.pid}/maps").read_text() and time.monotonic() < deadline:
         time.sleep(0.02)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
-    try:
-        out, err = proc.communicate(timeout=10)
-    except subprocess.TimeoutExpired:  # seen once in a loaded CI run: the interrupt landed where a library's import lost it
-        proc.send_signal(signal.SIGINT)  # a person presses Ctrl-C again
-        out, err = proc.communicate(timeout=30)
+    out, err = proc.communicate(timeout=30)
     assert (proc.returncode, out, err) == (130, "", "hri: interrupted\n")
     assert [p.name for p in tmp_path.rglob("*") if p.is_file()] == ["cal.mcap"]  # no calibration, whole or partial
+
+
+def _raised_from_ctrl_c():
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt as exc:  # what an interrupted import of numpy did once in the test above
+        raise ImportError("the C-extensions failed") from exc
+
+
+def _failed_while_handling_ctrl_c():
+    try:
+        raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        raise UserError("kst://127.0.0.1: the stop was not confirmed") from None
+
+
+@pytest.mark.parametrize("body, code, line", [(_raised_from_ctrl_c, 130, "hri: interrupted"),
+                                              (_failed_while_handling_ctrl_c, 1, "hri: error: kst://127.0.0.1: the stop was not confirmed")])
+def test_an_error_raised_from_ctrl_c_is_the_interrupt_but_one_met_while_handling_it_is_said(body, code, line, monkeypatch, capsys):
+    from cli import app as app_module
+
+    def exit_(status):
+        raise SystemExit(status)
+
+    monkeypatch.setattr(app_module.os, "_exit", exit_)  # not this test process
+    monkeypatch.setattr(app_module, "app", body)
+    with pytest.raises(SystemExit) as ended:
+        app_module.main()
+    assert ended.value.code == code and capsys.readouterr().err == line + "\n"
 
 
 def test_a_deploy_no_script_ends_says_how_to_stop_it_and_what_the_simulated_worker_does(monkeypatch):
