@@ -22,6 +22,7 @@ assembly work between commands (no gesture meant): its ``seconds`` are shared eq
 
 from __future__ import annotations
 
+import difflib
 import random
 from dataclasses import dataclass
 from pathlib import Path
@@ -102,10 +103,29 @@ def _count(section: dict, key: str, default: int, source: str, where: str) -> in
     return value
 
 
+#: The fields a protocol and each kind of section take; any other is refused (a typo such as
+#: ``repetition: 5`` would otherwise record the default 60).
+_FIELDS = {"protocol": ("name", "seed", "sections", "prompts"),
+           "calibration": ("ready_s", "static_s", "rest_s", "motion_s"),
+           "gestures": ("ready_s", "labels", "repetitions", "sg_s", "dg_s", "rest_s"),
+           "composed": ("ready_s", "sequences", "repetitions", "step_s", "rest_s"),
+           "walk": ("seconds",), "work": ("seconds", "activities")}
+
+
+def _known_fields(mapping: dict, kind: str, source: str, where: str) -> None:
+    """Refuse a field ``kind`` does not take, with the nearest one it does as a suggestion."""
+    for key in mapping:
+        if key not in _FIELDS[kind]:
+            near = difflib.get_close_matches(str(key), _FIELDS[kind], n=1)
+            raise UserError(f"{source}: field '{where}{clip(str(key), 100)}': unknown"
+                            + (f"; did you mean {near[0]}?" if near else f" (known: {', '.join(_FIELDS[kind])})"))
+
+
 def expand(data: Any, source: str = "protocol") -> Protocol:
     """Expand a protocol mapping into its steps; errors name the offending field."""
     if not isinstance(data, dict) or not isinstance(data.get("name"), str):
         raise UserError(f"{source}: a protocol is a mapping with a name and sections")
+    _known_fields(data, "protocol", source, "")
     sections = data.get("sections")
     if not isinstance(sections, list) or not sections:
         raise UserError(f"{source}: field 'sections': missing or empty")
@@ -131,6 +151,8 @@ def expand(data: Any, source: str = "protocol") -> Protocol:
         where = f"sections[{i}].{clip(str(kind), 100)}"
         if not isinstance(section, dict):
             raise UserError(f"{source}: field '{where}': must be a mapping")
+        if kind in _FIELDS and kind != "protocol":
+            _known_fields(section, kind, source, f"{where}.")
         if kind not in ("walk", "work"):
             add("ready", "ready", 0, _positive(section, "ready_s", 5.0, source, where))
         if kind == "calibration":

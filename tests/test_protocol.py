@@ -41,6 +41,9 @@ def test_each_round_performs_every_gesture_once_in_a_seeded_order():
     ({"name": "x", "sections": [{"calibration": {"static_s": -1}}]}, "sections[0].calibration.static_s"),
     ({"name": "x", "sections": [{"composed": {"sequences": [["SG1", "DG1"]]}}]}, "sections[0].composed.sequences"),
     ({"name": "x", "sections": [{"dance": {}}]}, "sections[0].dance"),
+    ({"name": "x", "sections": [{"gestures": {"labels": ["SG1"], "repetition": 5}}]}, "sections[0].gestures.repetition"),
+    ({"name": "x", "sections": [{"walk": {"seconds": 3, "second": 4}}]}, "sections[0].walk.second"),
+    ({"name": "x", "seeds": 3, "sections": [{"walk": {}}]}, "seeds"),
 ])
 def test_bad_protocols_name_the_field(data, field):
     with pytest.raises(UserError, match=f"'{field.replace('[', '.').replace(']', '.')}"):
@@ -56,3 +59,11 @@ def test_protocol_from_a_yaml_file(tmp_path):
         load_protocol(tmp_path / "missing.yaml")
     with pytest.raises(UserError, match="unknown protocol"):
         load_protocol("nonesuch")
+
+
+@pytest.mark.parametrize("section, typo, meant", [("gestures", "repetition", "repetitions"), ("calibration", "static", "static_s"),
+                                                  ("work", "activity", "activities"), ("composed", "sequence", "sequences")])
+def test_a_mistyped_field_is_refused_with_the_field_meant(section, typo, meant):
+    """A typo used to be ignored: ``repetition: 5`` recorded the default 60 repetitions."""
+    with pytest.raises(UserError, match=f"unknown; did you mean {meant}\\?"):
+        expand({"name": "x", "sections": [{section: {typo: 1}}]}, "p.yaml")

@@ -97,7 +97,8 @@ def confused_pairs(matrix: Sequence[Sequence[int]], labels: Sequence[str], top: 
 def markdown(result: dict[str, Any]) -> str:
     """The report: accuracy (with the paper's Table 2), timings, composed gestures, confusions."""
     subjects, train, table2 = list(result["subjects"]), _train(result), result["mode"] == "table2"
-    lines = ["# Gesture classification (Table 2)", "",
+    title = "the bundle's own heads" if result["mode"] == "bundle" else "Table 2"
+    lines = [f"# Gesture classification ({title})", "",
              f"Mode `{result['mode']}`: " + _MODES[result["mode"]].format(train="+".join(train)) + ".",
              "Accuracy in %, 95 % Wilson interval in small text.", ""]
     lines += [f"- {note}" for note in result.get("notes", [])] + ([""] if result.get("notes") else [])
