@@ -113,7 +113,7 @@ def run(datasets: Mapping[str, Dataset], splits: Sequence[tuple[str, list[str] |
 SHIFT_ORIGINS = ("work", "command", "transition")  # none samples and shift commands (pipeline.datasets)
 
 
-def _paper_sessions(datasets: Mapping[str, Dataset]) -> tuple[dict[str, Dataset], list[str]]:
+def paper_sessions(datasets: Mapping[str, Dataset]) -> tuple[dict[str, Dataset], list[str]]:
     """The datasets without the samples of shift sessions, and a note per kind that had some."""
     out, notes = {}, []
     for kind, ds in datasets.items():
@@ -134,14 +134,14 @@ def _everyone(datasets: Mapping[str, Dataset]) -> list[str]:
 
 def table2(datasets: Mapping[str, Dataset], train: Sequence[str] = ("A", "B"), subjects: Sequence[str] | None = None,
            **kw: Any) -> dict[str, Any]:
-    datasets, notes = _paper_sessions(datasets)
+    datasets, notes = paper_sessions(datasets)
     subjects = list(subjects or _everyone(datasets))
     splits = [(s, list(train), "odd", "even" if s in train else None) for s in subjects]
     return {"mode": "table2", "train_subjects": list(train), "subjects": subjects, **run(datasets, splits, **kw), "notes": notes}
 
 
 def leave_subject_out(datasets: Mapping[str, Dataset], subjects: Sequence[str] | None = None, **kw: Any) -> dict[str, Any]:
-    datasets, notes = _paper_sessions(datasets)
+    datasets, notes = paper_sessions(datasets)
     everyone = _everyone(datasets)
     subjects = list(subjects or everyone)
     splits = [(s, [o for o in everyone if o != s], None, None) for s in subjects]
