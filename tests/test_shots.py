@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pipeline.adaptation import LastLayer, Offset, Prototypes, WeightedRefit, readout, with_readout
+from pipeline.adaptation import WeightedRefit
 from pipeline.datasets import Dataset
 from pipeline.evaluation.classification import leave_subject_out
 from pipeline.evaluation.shots import draw, k_shot_loso
@@ -51,6 +51,29 @@ def test_the_shots_are_never_tested_and_the_test_is_the_same_for_every_k(counts,
     assert set(shots[1]) <= set(shots[3]) <= set(shots[5])
 
 
+class _Spy:
+    """The base head, remembering the shots it was given and the samples it was asked about."""
+
+    seen: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def fit(self, base, x_train, y_train, shots_x, shots_y):
+        self.base, self.shots = base, shots_x
+        return self
+
+    def predict(self, x):
+        _Spy.seen.append((self.shots, x))
+        return self.base.predict(x)
+
+
+def test_in_k_shot_loso_no_shot_is_ever_tested():
+    _Spy.seen.clear()
+    k_shot_loso(_dataset({"A": 0.0, "B": 0.1, "C": 0.2}, n=8), "svm", {"spy": lambda p: _Spy()}, seeds=(0, 1))
+    assert len(_Spy.seen) == 3 * 2 * 4  # subjects x seeds x k
+    for shots, tested in _Spy.seen:
+        assert not {tuple(r) for r in shots} & {tuple(r) for r in tested}
+        assert len(tested) == 3 * (8 - 5)
+
+
 def test_k_shot_loso_tests_outside_the_pool_and_skips_subjects_with_too_few():
     ds = _dataset({"A": 0.0, "B": 0.1, "C": 0.0})
     few = ds.rows(~((np.asarray(ds.columns["subject"]) == "C") & (np.arange(len(ds.x)) % 12 >= 5)))  # C: 5 a class
@@ -62,46 +85,25 @@ def test_k_shot_loso_tests_outside_the_pool_and_skips_subjects_with_too_few():
 def test_no_shots_is_plain_leave_subject_out():
     ds = _dataset({"A": 0.0, "B": 0.3, "C": -0.3})
     plain = leave_subject_out({"sg": ds}, params=PARAMS, baselines=False, methods=("mlp",))["cells"]["sg"]["mlp"]
-    out = k_shot_loso(ds, "mlp", {"offset": lambda p: Offset()}, ks=(0,), seeds=(PARAMS.seed,), params=PARAMS)
-    assert {s: v[0] for s, v in out["results"]["offset"][0]["per_subject"].items()} == \
+    out = k_shot_loso(ds, "mlp", {"refit": lambda p: WeightedRefit(10, p, 0)}, ks=(0,), seeds=(PARAMS.seed,), params=PARAMS)
+    assert {s: v[0] for s, v in out["results"]["refit"][0]["per_subject"].items()} == \
         {s: c["accuracy"] for s, c in plain.items()}
 
 
-ADAPTATIONS = {"refit": lambda: WeightedRefit(10, PARAMS, 0), "prototypes": lambda: Prototypes(1.0),
-               "last-layer": lambda: LastLayer(10.0), "offset": lambda: Offset()}
-
-
-@pytest.mark.parametrize("name", ADAPTATIONS)
-def test_each_adaptation_helps_a_shifted_subject_and_repeats_exactly(name):
+@pytest.mark.parametrize("method", ["mlp", "svm"])
+def test_the_weighted_refit_helps_a_shifted_subject_and_repeats_exactly(method):
     rng = np.random.default_rng(1)
     train = [_subject(rng, 20, shift) for shift in (0.0, 0.1, -0.1)]
     x_train, y_train = np.concatenate([t[0] for t in train]), np.concatenate([t[1] for t in train])
     x_new, y_new = _subject(rng, 25, 1.3)  # the new person's poses sit between the others' classes
-    base = fit_head("sg", "mlp", x_train, y_train, PARAMS, 0)
+    base = fit_head("sg", method, x_train, y_train, PARAMS, 0)
     shots = np.concatenate([np.flatnonzero(y_new == c)[:5] for c in CLASSES])
     test = np.setdiff1d(np.arange(len(y_new)), shots)
-    first = ADAPTATIONS[name]().fit(base, x_train, y_train, x_new[shots], y_new[shots])
-    again = ADAPTATIONS[name]().fit(base, x_train, y_train, x_new[shots], y_new[shots])
+    first = WeightedRefit(10, PARAMS, 0).fit(base, x_train, y_train, x_new[shots], y_new[shots])
+    again = WeightedRefit(10, PARAMS, 0).fit(base, x_train, y_train, x_new[shots], y_new[shots])
     before = (base.predict(x_new[test]) == y_new[test]).mean()
     after = (first.predict(x_new[test]) == y_new[test]).mean()
-    assert after > before + 0.1, (before, after)
+    assert after > before + 0.2, (before, after)
+    assert first.head_.method == method
     np.testing.assert_array_equal(first.predict_proba(x_new), again.predict_proba(x_new))
-    assert ADAPTATIONS[name]().fit(base, x_train, y_train, x_new[:0], y_new[:0]).head_ is base  # no shots: the base
-
-
-def test_a_cnn_ensembles_readout_is_read_and_written_back_exactly():
-    from scipy.special import softmax
-
-    from pipeline.features.scaling import RangeScaler
-    from pipeline.models.cnn import GestureCNN
-    from pipeline.training import Head
-
-    rng = np.random.default_rng(0)
-    x, y = rng.normal(size=(40, 8 * 3)), np.repeat(["a", "b"], 20)
-    scaler = RangeScaler().fit(x)
-    head = Head("dg", "cnn", scaler, GestureCNN(channels=3, filters=4, ensemble=2, max_epochs=2).fit(scaler.transform(x), y))
-    embed, w, b = readout(head)
-    np.testing.assert_allclose(softmax(embed(x) @ w.T + b, axis=1), head.predict_proba(x), atol=1e-12)
-    moved = with_readout(head, 2 * w, b + 1)
-    np.testing.assert_allclose(readout(moved)[1], 2 * w, atol=1e-12)
-    np.testing.assert_allclose(moved.predict_proba(x), softmax(embed(x) @ (2 * w).T + b, axis=1), atol=1e-12)
+    assert WeightedRefit(10, PARAMS, 0).fit(base, x_train, y_train, x_new[:0], y_new[:0]).head_ is base  # no shots: the base

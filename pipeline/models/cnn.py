@@ -141,10 +141,6 @@ class Folded(nn.Module):
         return folded.eval()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.out(self.features(x))
-
-    def features(self, x: torch.Tensor) -> torch.Tensor:
-        """The pooled features (n, 2 * filters) that ``out`` reads: the member's embedding."""
         h = x.reshape(-1, self.eta, self.channels)  # frame-major: already (n, eta, channels)
         shift = None
         if self.center == "append":
@@ -158,7 +154,7 @@ class Folded(nn.Module):
             if self.pool > 1 and i < len(self.convs) - 1:  # MaxPool1d: floor(t / pool) windows
                 t //= self.pool
                 h = h[:, :t * self.pool, :].reshape(-1, t, self.pool, h.shape[2]).amax(dim=2)
-        return torch.cat([h.mean(dim=1), h.amax(dim=1)], dim=1)
+        return self.out(torch.cat([h.mean(dim=1), h.amax(dim=1)], dim=1))
 
 
 class Ensemble(nn.Module):
