@@ -1,6 +1,7 @@
 """hri on two public datasets, through its own commands: EAAI inertial gestures and UC2017 static gestures.
 
-Usage: .venv/bin/python bench/real_data.py [--shared ../shared/datasets] [--out artifacts/real-data] [--seeds 0,1,2] [--stream-only]
+Usage: .venv/bin/python bench/real_data.py [--shared ../shared/datasets] [--out artifacts/real-data] [--seeds 0,1,2]
+       [--stream-only | --shots development|test]
 
 EAAI (20 subjects x 10 continuous recordings, gestures 1..9 in order, no labels): subjects 1-10
 are the development subjects, on which every design choice is made from now on; 11-20 are the
@@ -13,6 +14,8 @@ exported and verified as a bundle. UC2017 (24 static gestures, 8 users): ``hri d
 and leave-one-user-out with MLP, SVM and a random forest, once per seed. Accuracies are given as
 mean +- sd over the seeds with the worst subject; timings as the median and range over the runs.
 Every figure in ``artifacts/reports/real-data.{md,json}`` is measured in the run that writes it.
+``--shots`` runs bench/shots.py instead (a new person from k = 0, 1, 3, 5 samples a class, on
+these two datasets and the workspace's simulated ones), on a full run's EAAI workspace.
 Never pass/fail.
 """
 
@@ -283,9 +286,16 @@ def main() -> None:
     parser.add_argument("--seeds", default="0,1,2", help="seeds of every trained model, comma-separated (at least 3 for a spread)")
     parser.add_argument("--stream-only", action="store_true", help="Only the stream figures, on the EAAI workspace a "
                         "full run left in --out (written to artifacts/reports/real-data-stream.{md,json})")
+    parser.add_argument("--shots", choices=("development", "test"), help="Only the k-shot leave-subject-out tables of "
+                        "bench/shots.py on that split's subjects (written to artifacts/reports/shots-SPLIT.{md,json})")
     args = parser.parse_args()
     seeds = [int(x) for x in args.seeds.split(",") if x]
     reports = ROOT / "artifacts" / "reports"
+    if args.shots:
+        from bench.shots import run
+
+        print(run(ROOT, args.out, args.shared, args.shots, seeds, hri))
+        return
     if args.stream_only:
         if not (args.out / "eaai" / "artifacts" / "datasets" / "dg.parquet").is_file():
             sys.exit(f"no EAAI workspace in {args.out / 'eaai'}: run the whole benchmark once first")

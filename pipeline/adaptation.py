@@ -28,7 +28,7 @@ class WeightedRefit:
     and ``weight`` copies of each shot: a few samples of the new person count as many of the
     others'. ``eta`` is the frames of a DG vector (as :func:`~pipeline.training.fit_head`)."""
 
-    def __init__(self, weight: int = 10, params: TrainParams = TrainParams(), eta: int = 42):
+    def __init__(self, weight: int = 30, params: TrainParams = TrainParams(), eta: int = 42):
         self.weight = weight
         self.params = params
         self.eta = eta

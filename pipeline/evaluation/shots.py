@@ -27,6 +27,8 @@ KS = (0, 1, 3, 5)
 
 
 class Adaptation(Protocol):
+    """What is measured: adapted from the base head, its training samples and the shots (pipeline.adaptation)."""
+
     def fit(self, base: Head, x_train: np.ndarray, y_train: np.ndarray, shots_x: np.ndarray,
             shots_y: np.ndarray) -> Adaptation: ...
 
@@ -43,9 +45,8 @@ def draw(y: np.ndarray, ks: Sequence[int], rng: np.random.Generator) -> tuple[di
 
 
 def _too_few(y: np.ndarray, kmax: int) -> str | None:
-    counts = {c: int((y == c).sum()) for c in sorted(set(y))}
-    short = {c: n for c, n in counts.items() if n <= kmax}
-    return f"classes with {kmax} samples or fewer: {short}" if short else None
+    fewest = min(int((y == c).sum()) for c in set(y))
+    return f"{fewest} samples in its smallest class" if fewest <= kmax else None
 
 
 def k_shot_loso(ds: Dataset, method: str, adaptations: Mapping[str, Callable[[TrainParams], Adaptation]],
