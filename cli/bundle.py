@@ -16,7 +16,7 @@ app = typer.Typer(help="Inspect and verify bundles.", no_args_is_help=True)
 
 def export_cmd(
     models: Path | None = typer.Option(None, "--models", help="Trained models (default: artifacts/models)."),
-    model: str | None = typer.Option(None, "--model", help="Which heads go in: mlp (the paper's), svm, or cnn (DG only; default: params.yaml export.model)."),
+    model: str | None = typer.Option(None, "--model", help="Which heads go in: mlp (the paper's), svm, cnn (DG only) or rf (default: params.yaml export.model)."),
     version: str | None = typer.Option(None, "--version", help="Semantic version X.Y.Z (default: the newest bundle's, "
                                        "bumped: patch if labels, inputs, layout and features are unchanged, else minor)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds to ship "

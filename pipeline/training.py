@@ -18,8 +18,8 @@ from pipeline.errors import UserError
 from pipeline.features.scaling import RangeScaler
 
 METHODS = ("mlp", "svm")  # the paper's
-STORABLE = METHODS + ("cnn",)  # heads hri stores and exports; cnn is for DGs (beyond the paper)
-BASELINES = {"sg": ("rf",), "dg": ("dtw", "minirocket")}
+STORABLE = METHODS + ("cnn", "rf")  # heads hri stores and exports; cnn is for DGs, rf a forest (beyond the paper)
+BASELINES = {"sg": ("rf",), "dg": ("rf", "dtw", "minirocket")}
 
 
 @dataclass(frozen=True)
@@ -52,10 +52,12 @@ def make_model(kind: str, method: str, params: TrainParams, channels: int = 12) 
         from pipeline.models.cnn import GestureCNN
 
         return GestureCNN(channels=channels, seed=params.seed)
+    if method == "rf":  # an SG vector as it is, a DG vector's window statistics
+        from pipeline.models.forest import RandomForest
+
+        return RandomForest(seed=params.seed, channels=channels if kind == "dg" else 0)
     from pipeline.models import baselines
 
-    if method == "rf":
-        return baselines.RandomForest(seed=params.seed)
     if method == "dtw":
         return baselines.DtwNearestNeighbour(eta_channels=channels)
     if method == "minirocket":

@@ -18,9 +18,9 @@ from pipeline.features.resample import flatten
 from pipeline.models.baselines import (
     DtwNearestNeighbour,
     MiniRocket,
-    RandomForest,
     as_series,
 )
+from pipeline.models.forest import RandomForest
 from pipeline.models.svm import GestureSVM, OnnxClassifier
 
 SG_LABELS = np.array(["stop", "abort", "select", "attention", "validate", "init", "left", "right"], dtype=object)

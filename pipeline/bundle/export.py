@@ -2,11 +2,12 @@
 
 Each head becomes a graph from float32 ``<kind>_features`` (n, d) to float32
 ``<kind>_probabilities`` (n, k): the [-1, 1] scaling (eq. 14-15) as Mul and Add, then the
-network written node by node (:mod:`pipeline.bundle.networks`, softmax included) or the stored skl2onnx SVM graph (its
-probability tensor; libsvm's vote output is dropped: the decision rule is the argmax of the
+network written node by node (:mod:`pipeline.bundle.networks`, softmax included) or the stored skl2onnx SVM or
+random forest graph (the forest's computes the DG window statistics from the raw vector first; the
+probability tensor only: libsvm's vote and the trees' label outputs are dropped, the decision rule is the argmax of the
 probabilities, offline and live). Before the bundle is written, ONNX Runtime's outputs, run
 as the runtime runs them, are compared with the heads' own (torch, or the SVM as converted
-right after fitting, see :func:`pipeline.models.svm.GestureSVM.to_onnx`) on held-out samples,
+right after fitting, see :func:`pipeline.models.svm.GestureSVM.to_onnx`, :mod:`pipeline.models.forest`) on held-out samples,
 and the graph is scored on the subjects its heads were not trained on: the manifest's
 ``evaluation`` (:func:`pipeline.evaluation.bundled.score`, as ``hri eval --bundle`` scores it).
 """
@@ -53,16 +54,25 @@ def _torch_graph(head: Head) -> onnx.ModelProto:
     return probabilities_graph(head.model.network_, scale, shift, OPSET)
 
 
-def _svm_graph(head: Head) -> onnx.ModelProto:
+def _onnx_graph(head: Head) -> onnx.ModelProto:
+    """A head stored as ONNX (the SVM's float32 graph, the forest's float64 one) behind the scaling,
+    computed in the graph's own input type, from float32 ``features``."""
+    from onnx import TensorProto
+
     stored = getattr(head.model, "model_bytes", None)  # a stored head is ONNX already; a fresh one converts
     model = onnx.load_from_string(stored if stored is not None else head.model.to_onnx())
     graph = model.graph
+    (given,) = graph.input
+    double = given.type.tensor_type.elem_type == TensorProto.DOUBLE
     for node in graph.node:
         node.input[:] = ["scaled" if name == "features" else name for name in node.input]
-    scale, shift = _scaling(head)
+    scale, shift = _scaling(head, np.float64 if double else np.float32)
     graph.initializer.extend([numpy_helper.from_array(scale, "scale"), numpy_helper.from_array(shift, "shift")])
     graph.node.insert(0, helper.make_node("Add", ["multiplied", "shift"], ["scaled"], name="scale_shift"))
-    graph.node.insert(0, helper.make_node("Mul", ["features", "scale"], ["multiplied"], name="scale_mul"))
+    graph.node.insert(0, helper.make_node("Mul", ["inputs" if double else "features", "scale"], ["multiplied"], name="scale_mul"))
+    if double:
+        graph.node.insert(0, helper.make_node("Cast", ["features"], ["inputs"], to=TensorProto.DOUBLE, name="inputs"))
+        given.type.tensor_type.elem_type = TensorProto.FLOAT
     keep = [o for o in graph.output if o.name == "probabilities"]
     del graph.output[:]
     graph.output.extend(keep)
@@ -73,9 +83,9 @@ def head_graph(head: Head) -> onnx.ModelProto:
     """One head as ONNX: float32 ``features`` (n, d) -> float32 ``probabilities`` (n, k)."""
     if head.method in ("mlp", "cnn"):
         return _torch_graph(head)
-    if head.method == "svm":
-        return _svm_graph(head)
-    raise UserError(f"{head.method} heads cannot go into a bundle (only mlp, svm and cnn)")
+    if head.method in ("svm", "rf"):
+        return _onnx_graph(head)
+    raise UserError(f"{head.method} heads cannot go into a bundle (only mlp, svm, cnn and rf)")
 
 
 def combine(graphs: Mapping[str, onnx.ModelProto]) -> onnx.ModelProto:

@@ -15,37 +15,12 @@ from typing import Any
 
 import numpy as np
 import onnx
-from onnx import TensorProto, helper, numpy_helper
+from onnx import TensorProto, helper
 from torch import nn
 
 from pipeline.errors import UserError
 from pipeline.models.cnn import Ensemble, Folded
-
-
-class Graph:
-    """Nodes and constants of one graph under construction; every value gets a fresh name."""
-
-    def __init__(self) -> None:
-        self.nodes: list[onnx.NodeProto] = []
-        self.initializers: list[onnx.TensorProto] = []
-        self._count = 0
-
-    def _name(self, stem: str) -> str:
-        self._count += 1
-        return f"{stem}_{self._count}"
-
-    def const(self, value: Any, dtype: type = np.float64) -> str:
-        name = self._name("c")
-        self.initializers.append(numpy_helper.from_array(np.asarray(value, dtype=dtype), name))
-        return name
-
-    def ints(self, *values: int) -> str:
-        return self.const(list(values), np.int64)
-
-    def op(self, op_type: str, *inputs: str, **attrs: Any) -> str:
-        out = self._name(op_type.lower())
-        self.nodes.append(helper.make_node(op_type, list(inputs), [out], name=out, **attrs))
-        return out
+from pipeline.models.onnxgraph import Graph
 
 
 def _tensor(t: Any) -> np.ndarray:

@@ -6,7 +6,7 @@ so no sample is both, composed gestures included; the other subjects are tested 
 repetition. Early stopping
 holds out part of the *training* samples (the paper's validation set included the test
 subjects; hri's does not). ``leave_subject_out`` trains on all other subjects for each one.
-The baselines (random forest for SGs, 1-NN DTW and MiniRocket for DGs) run in the same
+The baselines (random forest on the SG vector and on the DG window statistics, 1-NN DTW and MiniRocket for DGs) run in the same
 call on the same split, and MLP and SVM are compared sample by sample (exact McNemar).
 Both score the paper's sessions: the samples of shift sessions (``none``: blocks of work, not a
 gesture; ``command``: a gesture given between work) are left out, and a note says how many;
@@ -29,7 +29,8 @@ Composed = dict[str, tuple[np.ndarray, np.ndarray, list[tuple[str, str]], np.nda
 
 
 def _methods(kind: str, methods: Sequence[str], baselines: bool) -> tuple[str, ...]:
-    return tuple(methods) + (BASELINES[kind] if baselines else ())
+    """The heads, then the baselines not among them (rf is both)."""
+    return tuple(dict.fromkeys(tuple(methods) + (BASELINES[kind] if baselines else ())))
 
 
 def _test(head: Head, x: np.ndarray, y: np.ndarray, all_labels: list[str]) -> tuple[dict[str, Any], np.ndarray]:

@@ -32,6 +32,8 @@ PAPER_TABLE2: dict[str, dict[str, float]] = {
 }
 
 _NAMES = {"mlp": "MLP", "svm": "SVM", "rf": "RF", "dtw": "DTW", "minirocket": "MiniRocket"}
+RF_NOTE = ("RF: a random forest on the SG vector as it is (one value per channel already) and on the DG vector's "
+           "window statistics (per channel over the frames and their first difference: mean, sd, min, percentiles, max)")
 _MODES = {"table2": "trained on {train}, tested on every subject (the paper's protocol)",
           "leave-subject-out": "each subject tested by a model trained on the others",
           "bundle": "a bundle's own heads, trained on {train}, tested on each subject"}
@@ -101,7 +103,8 @@ def markdown(result: dict[str, Any]) -> str:
     lines = [f"# Gesture classification ({title})", "",
              f"Mode `{result['mode']}`: " + _MODES[result["mode"]].format(train="+".join(train)) + ".",
              "Accuracy in %, 95 % Wilson interval in small text.", ""]
-    lines += [f"- {note}" for note in result.get("notes", [])] + ([""] if result.get("notes") else [])
+    notes = result.get("notes", []) + ([RF_NOTE] if any("rf" in methods for methods in result["cells"].values()) else [])
+    lines += [f"- {note}" for note in notes] + ([""] if notes else [])
 
     rows, pooled = [], result.get("pooled", {})
     for head, methods in result["cells"].items():

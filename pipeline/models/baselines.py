@@ -1,9 +1,8 @@
-"""Classification baselines for Table 2, in the API of the gesture classifiers
+"""DG classification baselines for Table 2, in the API of the gesture classifiers
 (``fit(X, y)``, ``predict_proba``, ``predict``, ``classes_``, ``fit_seconds_``):
-
-- :class:`DtwNearestNeighbour` and :class:`MiniRocket` for DG vectors, which are frame-major
-  (``pipeline.features.resample.flatten``) and are read back as (n, channels, eta) series;
-- :class:`RandomForest` for SG vectors.
+:class:`DtwNearestNeighbour` and :class:`MiniRocket`, which read the frame-major DG vectors
+(``pipeline.features.resample.flatten``) back as (n, channels, eta) series. The random forest,
+a baseline for both kinds and a head hri stores, is :mod:`pipeline.models.forest`.
 
 aeon and scikit-learn are imported where they are used, so importing this module stays cheap.
 """
@@ -126,29 +125,3 @@ class MiniRocket(_Fitted):
         scores = np.exp(scores - scores.max(axis=1, keepdims=True))
         return scores / scores.sum(axis=1, keepdims=True)
 
-
-class RandomForest(_Fitted):
-    """scikit-learn's ``RandomForestClassifier(n_estimators, random_state=seed, n_jobs=1)``;
-    probabilities are the trees' mean class fractions."""
-
-    def __init__(self, seed: int = 0, n_estimators: int = 200):
-        self.seed = seed
-        self.n_estimators = n_estimators
-
-    def fit(self, X: Any, y: Any) -> Self:
-        """Grow the forest on ``X`` (n, d) with labels ``y`` (n,)."""
-        from sklearn.ensemble import RandomForestClassifier
-
-        start = time.perf_counter()
-        x = check_samples(X)
-        self.classes_, codes = check_labels(y, len(x))
-        forest = RandomForestClassifier(n_estimators=self.n_estimators, random_state=self.seed, n_jobs=1)
-        self.forest_ = forest.fit(x, codes)
-        self.n_features_in_ = x.shape[1]
-        self.fit_seconds_ = time.perf_counter() - start
-        return self
-
-    def predict_proba(self, X: Any) -> np.ndarray:
-        """Mean tree votes (n, k), float64, columns in ``classes_`` order."""
-        x = self._samples(X)
-        return self.forest_.predict_proba(x)

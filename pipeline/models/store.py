@@ -1,8 +1,8 @@
-"""Trained heads on disk without pickle: torch state dicts, ONNX for the SVM, JSON for the rest.
+"""Trained heads on disk without pickle: torch state dicts, ONNX for the SVM and the forest, JSON for the rest.
 
 ``artifacts/models/`` holds, per head, ``<kind>-<method>.scaler.json`` and either
 ``<kind>-mlp.pt`` / ``dg-cnn.pt`` (a state dict read back with ``torch.load(weights_only=True)``) or
-``<kind>-svm.onnx`` (converted by skl2onnx right after fitting; run by onnxruntime), plus
+``<kind>-svm.onnx`` / ``<kind>-rf.onnx`` (converted by skl2onnx right after fitting; run by onnxruntime), plus
 ``training.json``: subjects, parameters, dataset hashes, timings and learning curves.
 """
 
@@ -19,6 +19,7 @@ from pipeline.training import Head
 
 TRAINING = "training.json"
 TORCH = ("mlp", "cnn")  # methods stored as torch state dicts
+ONNX = ("svm", "rf")  # methods stored as ONNX graphs
 
 
 def save(heads: list[Head], folder: str | Path, record: dict[str, Any]) -> Path:
@@ -31,7 +32,7 @@ def save(heads: list[Head], folder: str | Path, record: dict[str, Any]) -> Path:
         write_json(folder / f"{stem}.scaler.json", h.scaler.to_dict())
         if h.method in TORCH:
             write_atomic(folder / f"{stem}.pt", lambda tmp, m=h.model: torch.save(m.state_dict(), tmp))
-        elif h.method == "svm":
+        elif h.method in ONNX:
             onnx = h.model.to_onnx()
             write_atomic(folder / f"{stem}.onnx", lambda tmp, b=onnx: tmp.write_bytes(b))
         else:
@@ -40,7 +41,7 @@ def save(heads: list[Head], folder: str | Path, record: dict[str, Any]) -> Path:
         if h.method in TORCH:
             entry.update(n_iter=h.model.n_iter_, best_iter=h.model.best_iter_, history=h.model.history_)
         else:
-            entry["onnx_max_diff"] = h.model.onnx_max_diff_  # against scikit-learn, on the support vectors
+            entry["onnx_max_diff"] = h.model.onnx_max_diff_  # against scikit-learn (SVM: support vectors, forest: training samples)
         entries.append(entry)
     return write_json(folder / TRAINING, {**record, "heads": entries})
 

@@ -18,6 +18,8 @@ import numpy as np
 from pipeline.errors import UserError
 from pipeline.models.checks import check_labels, check_samples
 
+#: The input types :class:`OnnxClassifier` runs: float32 (the SVM), float64 (the random forest).
+INPUT_TYPES = {"tensor(float)": np.float32, "tensor(double)": np.float64}
 #: ONNX opset of the SVM graph: the newest skl2onnx 1.20 is tested with; onnxruntime 1.32 runs it.
 OPSET = 21
 
@@ -34,6 +36,22 @@ class ArgmaxClassifier:
         """The class of highest probability for each sample (n,)."""
         proba = self.predict_proba(X)
         return self.classes_[proba.argmax(axis=1)]
+
+    def _fitted(self, name: str) -> Any:
+        """The fitted estimator in attribute ``name``; RuntimeError before ``fit``."""
+        if not hasattr(self, name):
+            raise RuntimeError(f"{type(self).__name__} is not fitted: call fit first")
+        return getattr(self, name)
+
+
+def check_conversion(model: ArgmaxClassifier, data: bytes, x: np.ndarray, tolerance: float, what: str, on: str) -> float:
+    """The largest difference between ``model``'s probabilities and its ONNX form ``data``'s (run by
+    :class:`OnnxClassifier`) on samples ``x``; UserError beyond ``tolerance`` or if an argmax differs."""
+    want, got = model.predict_proba(x), OnnxClassifier(data, model.classes_).predict_proba(x)
+    diff = float(np.abs(got - want).max())
+    if diff > tolerance or (got.argmax(axis=1) != want.argmax(axis=1)).any():
+        raise UserError(f"the {what}'s ONNX form differs from scikit-learn by {diff:.2e} (limit {tolerance:g}) on its {on}")
+    return diff
 
 
 class GestureSVM(ArgmaxClassifier):
@@ -65,14 +83,9 @@ class GestureSVM(ArgmaxClassifier):
         self.fit_seconds_ = time.perf_counter() - start
         return self
 
-    def _fitted(self) -> Any:
-        if not hasattr(self, "svc_"):
-            raise RuntimeError("GestureSVM is not fitted: call fit first")
-        return self.svc_
-
     def predict_proba(self, X: Any) -> np.ndarray:
         """Platt probabilities (n, k), float64, each row summing to 1, columns in ``classes_`` order."""
-        svc = self._fitted()
+        svc = self._fitted("svc_")
         return svc.predict_proba(check_samples(X, self.n_features_in_))
 
     def to_onnx(self, tolerance: float = 1e-5) -> bytes:
@@ -84,26 +97,21 @@ class GestureSVM(ArgmaxClassifier):
         from skl2onnx import to_onnx
         from skl2onnx.common.data_types import FloatTensorType
 
-        svc = self._fitted()
+        svc = self._fitted("svc_")
         with warnings.catch_warnings():
             # skl2onnx reads probA_/probB_, deprecated with probability=True in scikit-learn 1.9.
             warnings.filterwarnings("ignore", "Attribute `prob[AB]_` was deprecated", FutureWarning)
             model = to_onnx(svc, initial_types=[("features", FloatTensorType([None, self.n_features_in_]))],
                             options={id(svc): {"zipmap": False}}, target_opset=OPSET)
         data = model.SerializeToString()
-        x = svc.support_vectors_
-        want, got = svc.predict_proba(x), OnnxClassifier(data, self.classes_).predict_proba(x)
-        self.onnx_max_diff_ = float(np.abs(got - want).max())
-        if self.onnx_max_diff_ > tolerance or (got.argmax(axis=1) != want.argmax(axis=1)).any():
-            raise UserError(f"the SVM's ONNX form differs from scikit-learn by {self.onnx_max_diff_:.2e} "
-                            f"(limit {tolerance:g}) on its support vectors")
+        self.onnx_max_diff_ = check_conversion(self, data, svc.support_vectors_, tolerance, "SVM", "support vectors")
         return data
 
 
 class OnnxClassifier(ArgmaxClassifier):
-    """An ONNX classifier run by onnxruntime on the CPU: float32 input ``features`` (n, d), output
-    ``probabilities`` (n, k) with columns in ``classes`` order (what :meth:`GestureSVM.to_onnx` gives).
-    Samples are cast to float32; the probabilities come back as float64 rows renormalised to sum to 1."""
+    """An ONNX classifier run by onnxruntime on the CPU: float32 or float64 input ``features`` (n, d), output
+    ``probabilities`` (n, k) with columns in ``classes`` order (what :meth:`GestureSVM.to_onnx` and
+    :meth:`pipeline.models.forest.RandomForest.to_onnx` give). Samples are cast to the input's type; the probabilities come back as float64 rows renormalised to sum to 1."""
 
     def __init__(self, model_bytes: bytes, classes: Sequence[Any] | np.ndarray):
         import onnxruntime as ort
@@ -116,9 +124,10 @@ class OnnxClassifier(ArgmaxClassifier):
             raise UserError(f"not a readable ONNX model: {str(exc).splitlines()[0]}") from None
         inputs = {i.name: i for i in self.session.get_inputs()}
         outputs = {o.name: o for o in self.session.get_outputs()}
-        if set(inputs) != {"features"} or inputs["features"].type != "tensor(float)" or "probabilities" not in outputs:
-            raise UserError("the ONNX model must map float 'features' to 'probabilities', "
+        if set(inputs) != {"features"} or inputs["features"].type not in INPUT_TYPES or "probabilities" not in outputs:
+            raise UserError("the ONNX model must map float or double 'features' to 'probabilities', "
                             f"it maps {[(i.name, i.type) for i in inputs.values()]} to {list(outputs)}")
+        self.dtype = INPUT_TYPES[inputs["features"].type]
         d = inputs["features"].shape[1]
         self.n_features_in_: int | None = d if isinstance(d, int) else None
         k = outputs["probabilities"].shape[1]
@@ -128,6 +137,6 @@ class OnnxClassifier(ArgmaxClassifier):
     def predict_proba(self, X: Any) -> np.ndarray:
         """Probabilities (n, k), float64, each row summing to 1, columns in ``classes_`` order."""
         x = check_samples(X, self.n_features_in_)
-        (proba,) = self.session.run(["probabilities"], {"features": x.astype(np.float32)})
+        (proba,) = self.session.run(["probabilities"], {"features": x.astype(self.dtype)})
         proba = np.asarray(proba, dtype=float)
         return proba / proba.sum(axis=1, keepdims=True)
