@@ -28,7 +28,7 @@ from pipeline.training import TrainParams, fit_head, labels
 finite = st.floats(-1e3, 1e3, allow_nan=False, width=64)
 
 
-def literal(x: np.ndarray, channels: int, diff: bool) -> np.ndarray:
+def literal(x: np.ndarray, channels: int, diff: bool, segments: int) -> np.ndarray:
     """WindowStats spelled out: one sample, one channel, one statistic at a time."""
     rows = []
     for sample in x:
@@ -41,31 +41,36 @@ def literal(x: np.ndarray, channels: int, diff: bool) -> np.ndarray:
             row += [np.sqrt(((v - v.sum() / len(v)) ** 2).sum() / len(v)) for v in columns]
             for q in PERCENTILES:
                 row += [np.percentile(v, q, method="nearest") for v in columns]
+        for part in np.array_split(frames, segments):
+            row += [part[:, c].sum() / len(part) for c in range(channels)]
         rows.append(row)
     return np.array(rows)
 
 
 @st.composite
 def vectors(draw) -> tuple[np.ndarray, int]:
-    channels, frames, n = draw(st.integers(1, 4)), draw(st.integers(2, 12)), draw(st.integers(1, 4))
+    channels, frames, n = draw(st.integers(1, 4)), draw(st.integers(6, 12)), draw(st.integers(1, 4))
     return draw(arrays(np.float64, (n, frames * channels), elements=finite)), channels
 
 
-@given(vectors(), st.booleans())
+@given(vectors(), st.booleans(), st.integers(1, 6))
 @settings(max_examples=40, deadline=None)
-def test_window_stats_are_the_literal_statistics(data, diff):
+def test_window_stats_are_the_literal_statistics(data, diff, segments):
     x, channels = data
-    got = WindowStats(channels, diff=diff).fit_transform(x)
-    assert got.shape == (len(x), WindowStats(channels, diff=diff).n_features())
-    assert np.allclose(got, literal(x, channels, diff), rtol=1e-12, atol=1e-9)
+    stats = WindowStats(channels, diff=diff, segments=segments)
+    got = stats.fit_transform(x)
+    assert got.shape == (len(x), stats.n_features())
+    assert np.allclose(got, literal(x, channels, diff, segments), rtol=1e-12, atol=1e-9)
 
 
 def test_window_stats_refuse_partial_frames_and_a_single_frame():
     with pytest.raises(UserError, match="whole number of 3-channel frames"):
         WindowStats(3).fit(np.zeros((2, 7)))
-    with pytest.raises(UserError, match="at least 2 frames"):
-        WindowStats(3).fit(np.zeros((2, 3)))
-    assert WindowStats(3, diff=False).fit_transform(np.ones((2, 3))).shape == (2, 27)
+    with pytest.raises(UserError, match=r"need at least 6 frames \(6 parts, a first difference\), got 5"):
+        WindowStats(3).fit(np.zeros((2, 15)))
+    with pytest.raises(UserError, match="need at least 2 frames"):
+        WindowStats(3, segments=1).fit(np.zeros((2, 3)))
+    assert WindowStats(3, diff=False, segments=1).fit_transform(np.ones((2, 3))).shape == (2, 30)
 
 
 def _run_stats_graph(stats: WindowStats, x: np.ndarray) -> np.ndarray:
@@ -79,11 +84,11 @@ def _run_stats_graph(stats: WindowStats, x: np.ndarray) -> np.ndarray:
     return session.run(None, {"x": x})[0]
 
 
-@given(vectors(), st.booleans())
+@given(vectors(), st.booleans(), st.integers(1, 6))
 @settings(max_examples=15, deadline=None)
-def test_the_onnx_statistics_are_window_stats(data, diff):
+def test_the_onnx_statistics_are_window_stats(data, diff, segments):
     x, channels = data
-    stats = WindowStats(channels, diff=diff)
+    stats = WindowStats(channels, diff=diff, segments=segments)
     assert np.abs(_run_stats_graph(stats, x) - stats.transform(x)).max() <= 1e-9
 
 

@@ -1,9 +1,13 @@
 """Window statistics of a DG vector: per channel, over its frames, the mean, the standard
-deviation and order statistics (min, percentiles, max), and the same of the first difference.
+deviation and order statistics (min, percentiles, max), the same of the first difference, and
+the mean of each of a few consecutive parts of the frames.
 
 They make a frame-major DG vector (``eta`` frames of ``channels`` values,
-:func:`pipeline.features.resample.flatten`) a fixed set of features that do not depend on when
-in the gesture a value occurs: the random forest's input (:mod:`pipeline.models.forest`).
+:func:`pipeline.features.resample.flatten`) a fixed set of features for the random forest
+(:mod:`pipeline.models.forest`). The whole-window statistics do not say when in the gesture a
+value occurs; the first difference and the part means say something of the order (on EAAI
+development subjects 1-10, leave-subject-out: 73 % without them, 92 % with the difference, 96.6 %
+with the six part means too).
 Percentiles use numpy's ``nearest`` method (an order statistic, no interpolation), so the ONNX
 form (TopK then Gather) computes exactly the same values.
 """
@@ -19,17 +23,21 @@ from pipeline.models.checks import check_frames, check_samples
 
 #: Percentiles of each channel over the frames; 0 and 100 are the minimum and the maximum.
 PERCENTILES = (0, 10, 25, 50, 75, 90, 100)
+#: Consecutive parts of the frames (``numpy.array_split``'s) whose means are features.
+SEGMENTS = 6
 
 
 class WindowStats:
-    """``transform``: (n, eta * channels) -> (n, len(sources) * (2 + len(percentiles)) * channels),
-    for each source (the frames, then with ``diff`` their first difference) the mean, the sd
-    (ddof 0) and the percentiles, each a block of ``channels`` values."""
+    """``transform``: (n, eta * channels) -> (n, n_features()): for each source (the frames, then
+    with ``diff`` their first difference) the mean, the sd (ddof 0) and the percentiles, then the
+    mean of each of ``segments`` consecutive parts of the frames, each a block of ``channels`` values."""
 
-    def __init__(self, channels: int, percentiles: tuple[float, ...] = PERCENTILES, diff: bool = True):
+    def __init__(self, channels: int, percentiles: tuple[float, ...] = PERCENTILES, diff: bool = True,
+                 segments: int = SEGMENTS):
         self.channels = channels
         self.percentiles = tuple(percentiles)
         self.diff = diff
+        self.segments = segments
 
     def fit(self, X: Any, y: Any = None) -> Self:
         """Nothing to learn; checks that ``X`` is whole frames."""
@@ -37,14 +45,22 @@ class WindowStats:
         return self
 
     def frames(self, n_values: int) -> int:
-        """The frames of a vector of ``n_values``; with ``diff`` at least 2 (one difference)."""
+        """The frames of a vector of ``n_values``: at least 2 with ``diff`` (one difference) and one per segment."""
         frames = check_frames(n_values, self.channels)
-        if self.diff and frames < 2:
-            raise UserError(f"window statistics of first differences need at least 2 frames, got {frames}")
+        need = max(self.segments, 1 + self.diff)
+        if frames < need:
+            raise UserError(f"window statistics need at least {need} frames ({self.segments} parts"
+                            f"{', a first difference' if self.diff else ''}), got {frames}")
         return frames
 
     def n_features(self) -> int:
-        return (1 + self.diff) * (2 + len(self.percentiles)) * self.channels
+        return ((1 + self.diff) * (2 + len(self.percentiles)) + self.segments) * self.channels
+
+    def parts(self, frames: int) -> list[tuple[int, int]]:
+        """(start, stop) of each segment of ``frames`` frames, as ``numpy.array_split`` cuts them."""
+        cuts = [len(p) for p in np.array_split(np.arange(frames), self.segments)]
+        stops = np.cumsum(cuts)
+        return [(int(stop - cut), int(stop)) for cut, stop in zip(cuts, stops)]
 
     def order_indices(self, frames: int) -> list[int]:
         """Which sorted frame each percentile is (numpy's ``nearest``), of ``frames`` frames."""
@@ -58,6 +74,7 @@ class WindowStats:
         for s in sources:
             order = np.percentile(s, self.percentiles, axis=1, method="nearest")  # (p, n, channels)
             blocks += [s.mean(axis=1), s.std(axis=1), *order]
+        blocks += [series[:, start:stop].mean(axis=1) for start, stop in self.parts(series.shape[1])]
         return np.concatenate(blocks, axis=1)
 
     def fit_transform(self, X: Any, y: Any = None) -> np.ndarray:

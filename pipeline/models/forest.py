@@ -119,4 +119,6 @@ def stats_graph(g: Any, x: str, stats: WindowStats, n_values: int) -> str:
         ordered = g.op("TopK", s, g.ints(frames), outputs=2, axis=1, largest=0, sorted=1)
         picked = g.op("Gather", ordered, g.ints(*stats.order_indices(frames)), axis=1)  # (n, percentiles, c)
         blocks += [g.op("Reshape", mean, g.ints(-1, c)), sd, g.op("Reshape", picked, g.ints(-1, len(stats.percentiles) * c))]
+    blocks += [g.op("ReduceMean", g.op("Slice", series, g.ints(start), g.ints(stop), g.ints(1)), g.ints(1), keepdims=0)
+               for start, stop in stats.parts(eta)]
     return g.op("Concat", *blocks, axis=1)
