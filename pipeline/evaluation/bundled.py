@@ -96,23 +96,21 @@ def matching_datasets(datasets: Mapping[str, Any], manifest: Mapping[str, Any]) 
 
 
 def bundle_calibration(bundle: Bundle, layout: Any) -> Any:
-    """The bundle's segmentation (thresholds, w, k_s) as a calibration :func:`pipeline.datasets.build`
-    segments with, its thresholds in the order of ``layout``'s motion features (the recordings' own;
-    the manifest's keys are sorted), as the live recognizer takes them."""
+    """The bundle's segmentation as a calibration :func:`pipeline.datasets.build` segments with: the
+    thresholds, w and k_s the live recognizer takes (:func:`~pipeline.runtime.recognizer.segmentation_for`),
+    in the order of ``layout``'s motion features (the recordings' own; the manifest's keys are sorted)."""
+    from pipeline.runtime.recognizer import segmentation_for
     from pipeline.segmentation.features import feature_names
     from pipeline.segmentation.session import Calibration, MotionParams
 
-    seg = bundle.manifest.get("segmentation", {})
-    thresholds = seg.get("thresholds")
-    if not thresholds:
-        raise UserError(f"{bundle.source} ships no segmentation thresholds to cut the recordings with: build the "
-                        "workspace's datasets as its heads expect (hri dataset build) to evaluate it")
+    thresholds, w, k_s = segmentation_for(bundle)
     names = feature_names(layout)
     missing = [n for n in names if n not in thresholds]
     if missing:
         raise UserError(f"{bundle.source}'s segmentation has no threshold for {', '.join(missing)}")
+    seg = bundle.manifest["segmentation"]
     return Calibration(seg.get("calibration") or bundle.source, names, tuple(float(thresholds[n]) for n in names),
-                       MotionParams(w=seg["w"], k_s=seg["k_s"]), float(seg.get("calibration_error") or 0.0), (), ())
+                       MotionParams(w=w, k_s=k_s), float(seg.get("calibration_error") or 0.0), (), ())
 
 
 def from_recordings(ws: Any, bundle: Bundle, subjects: Sequence[str], on_progress: Callable[[int], None] | None = None) -> Samples:
