@@ -226,7 +226,7 @@ def eval_bundle(ctx: typer.Context, path: Path, subjects: str | None) -> None:
     if not names:
         raise UserError(f"no subject to evaluate {path} on: no datasets or recordings in {ws.root}")
     echo(f"bundle {bundle.version} ({path}, sha256 {bundle.manifest['content_sha256'][:16]}…)")
-    trained = [s for s in names if s in bundle.manifest.get("training", {}).get("subjects", [])]
+    trained = bundled.training_subjects(bundle, names)
     if trained:
         echo(f"hri: warning: {','.join(trained)} trained this bundle's heads: their figures are training figures, not a test", err=True)
     if where.datasets is not None:

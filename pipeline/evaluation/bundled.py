@@ -165,12 +165,18 @@ def samples_of(ws: Any, bundle: Bundle, where: Testable, subjects: Sequence[str]
             "the subjects' recordings, segmented as the bundle's datasets were (its thresholds), feature vectors of its spec")
 
 
+def training_subjects(bundle: Bundle, among: Sequence[str] | None = None) -> list[str]:
+    """The subjects whose samples trained the bundle's heads (its manifest's), those of ``among`` if given."""
+    trained = list(bundle.manifest.get("training", {}).get("subjects", []))
+    return trained if among is None else [s for s in among if s in trained]
+
+
 def evaluate(bundle: Bundle, samples: Samples, source: str) -> dict[str, Any]:
     """The report's result (mode ``bundle``, see :mod:`pipeline.evaluation.report`) of the bundle's
     heads on ``samples`` (taken from ``source``, said in the notes)."""
-    trained = list(bundle.manifest.get("training", {}).get("subjects", []))
+    trained = training_subjects(bundle)
     subjects = sorted({s for per_subject in samples.values() for s in per_subject})
-    seen = [s for s in subjects if s in trained]
+    seen = training_subjects(bundle, subjects)
     sha = bundle.manifest["content_sha256"]
     notes = [f"bundle {bundle.version} ({bundle.source}, sha256 {sha[:16]}…): "
              + ", ".join(f"{k.upper()} {h['method']}" for k, h in bundle.manifest["heads"].items())
