@@ -16,7 +16,8 @@ app = typer.Typer(help="Inspect and verify bundles.", no_args_is_help=True)
 
 def export_cmd(
     models: Path | None = typer.Option(None, "--models", help="Trained models (default: artifacts/models)."),
-    model: str | None = typer.Option(None, "--model", help="Which heads go in: mlp (the paper's), svm, cnn (DG only) or rf (default: params.yaml export.model)."),
+    model: str | None = typer.Option(None, "--model", help="Which heads go in: mlp (the paper's), svm, cnn (DG only), rf, or auto (each kind's "
+                                     "winner of hri train --model auto; the default when the models hold that choice, else params.yaml export.model)."),
     version: str | None = typer.Option(None, "--version", help="Semantic version X.Y.Z (default: the newest bundle's, "
                                        "bumped: patch if labels, inputs, layout and features are unchanged, else minor)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds to ship "
@@ -36,6 +37,9 @@ def export_cmd(
     disagree on a held-out sample by more than 1e-5 or in any decision. With --sign the
     bundle carries an Ed25519 signature, which hri deploy --robot kst://… requires.
 
+    After hri train --model auto each kind ships the head its nested leave-subject-out chose
+    (SG and DG may differ), and the manifest keeps the choice; --model X ships X instead.
+
     Example: hri export --model mlp --version 1.0.0 --sign keys/lab.key
     """
     from pipeline.artifacts import dataset_calibration_path, dataset_path, workspace_datasets
@@ -49,14 +53,16 @@ def export_cmd(
 
     ws = workspace()
     key = load_private(sign) if sign else None
-    model = params().pick(model, "export.model")
-    if model not in STORABLE:
-        raise UserError(f"--model must be one of {', '.join(STORABLE)}, got {model!r}")
+    if model is not None and model not in STORABLE + ("auto",):
+        raise UserError(f"--model must be one of {', '.join(STORABLE)} or auto, got {model!r}")
     heads, record = store.load(models or ws.artifacts / "models")
     found = export.pick_heads(workspace_datasets(ws), head_kinds)
-    missing = [k for k in found if (k, model) not in heads]
-    if missing:
-        raise UserError(f"no trained {model} head for {', '.join(m.upper() for m in missing)} (run hri train --model {model})")
+    default = "auto" if "choice" in record else params().get("export.model")  # the choice of hri train --model auto, if made
+    methods = export.head_methods(record, list(found), model or default)
+    missing = {m: [k.upper() for k in found if methods[k] == m and (k, m) not in heads] for m in dict.fromkeys(methods.values())}
+    if any(missing.values()):
+        raise UserError("no trained " + "; ".join(f"{m} head for {', '.join(kinds)}" for m, kinds in missing.items() if kinds)
+                        + f" (run hri train --model {next(m for m, kinds in missing.items() if kinds)})")
     for kind in found:
         now = sha256_file(dataset_path(ws, kind))
         if record.get("datasets", {}).get(kind) != now:
@@ -65,10 +71,10 @@ def export_cmd(
     calibration = calibration or dataset_calibration_path(ws, next(iter(found.values())), params().get("dataset.calibration"))
     cal = load_calibration(calibration) if calibration else None
     info = export.manifest_info(found, record, cal, sha256_file(calibration) if calibration else None, notes)
-    path, manifest = export.write(ws.artifacts / "bundles", {k: heads[(k, model)] for k in found}, held_out, info, version, key,
+    path, manifest = export.write(ws.artifacts / "bundles", {k: heads[(k, m)] for k, m in methods.items()}, held_out, info, version, key,
                                   export.evaluation_samples(found, record["subjects"]))
     for kind, p in manifest["parity"].items():
-        console.print(f"{kind.upper()} {model}: ONNX Runtime = {'scikit-learn' if model == 'svm' else 'torch'} on "
+        console.print(f"{kind.upper()} {methods[kind]}: ONNX Runtime = {'scikit-learn' if methods[kind] in store.ONNX else 'torch'} on "
                       f"{p['samples']} held-out samples (max |Δp| {p['max_abs_diff']:.1e}, same decisions)")
     evaluation = manifest["evaluation"]
     if evaluation["heads"]:
@@ -94,6 +100,7 @@ def inspect_cmd(
     from pipeline.bundle.gates import describe as describe_gates
     from pipeline.bundle.load import read_manifest
     from pipeline.evaluation.bundled import describe as describe_evaluation
+    from pipeline.selection import describe as describe_choice
 
     m = read_manifest(path)
     if as_json:
@@ -116,6 +123,8 @@ def inspect_cmd(
     tr = m.get("training", {})
     table.add_row("training", f"subjects {','.join(tr.get('subjects', []))}; datasets "
                   + ", ".join(f"{k} {v[:12]}…" for k, v in tr.get("datasets", {}).items()))
+    if tr.get("choice"):
+        table.add_row("choice", describe_choice(tr["choice"]))
     table.add_row("evaluation", describe_evaluation(m.get("evaluation")))
     table.add_row("parity", ", ".join(f"{k.upper()} {p['max_abs_diff']:.1e} on {p['samples']}" for k, p in m.get("parity", {}).items()))
     table.add_row("producer", ", ".join(f"{k} {v}" for k, v in m.get("producer", {}).items()))

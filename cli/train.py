@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -23,7 +24,8 @@ def train_params(optimizer: str | None, seed: int | None):
 
 def train_cmd(
     subjects: str | None = typer.Option(None, "--subjects", help="Whose samples to train on (default: params.yaml subjects.train; the paper: A,B)."),
-    model: str = typer.Option("all", "--model", help="mlp, svm, all (both), cnn (DG datasets only), or rf (a random forest)."),
+    model: str = typer.Option("all", "--model", help="mlp, svm, all (both), cnn (DG datasets only), rf (a random forest), or auto "
+                              "(per kind the method with the best nested leave-subject-out accuracy on the training subjects)."),
     optimizer: str | None = typer.Option(None, "--optimizer", help="scg (Moller's scaled conjugate gradient, as the paper) or adam (train.optimizer)."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the initial weights, the validation split and the SVM (train.seed)."),
 ) -> None:
@@ -35,7 +37,13 @@ def train_cmd(
     MLPs are stored as torch state dicts, SVMs as ONNX, scalers and the training record
     (curves, timings, dataset sha256) as JSON.
 
+    With --model auto each kind's head is chosen first: every storable method is trained on all
+    training subjects but one and tested on that one, in turn; the best pooled accuracy wins
+    (a tie: the earlier of mlp, svm, cnn, rf), only the winner is trained on all of them, and
+    the choice is kept in the training record for hri export.
+
     Example: hri train --subjects A,B --model all --seed 0
+    Example: hri train --subjects A,B --model auto
     """
     from pipeline.artifacts import dataset_path, dataset_subjects, workspace_datasets
     from pipeline.fileio import sha256_file
@@ -46,8 +54,8 @@ def train_cmd(
 
     ws = workspace()
     methods = METHODS if model == "all" else (model,)
-    if any(m not in STORABLE for m in methods):
-        raise UserError(f"--model must be {', '.join(STORABLE)} or all, got {model!r}")
+    if model != "auto" and any(m not in STORABLE for m in methods):
+        raise UserError(f"--model must be {', '.join(STORABLE)}, all or auto, got {model!r}")
     steps = training_steps(ws, params())
     if steps:  # recordings only: checked against them before the calibration and datasets are made
         known_subject_list(subjects, "--subjects", "subjects.train", ws.subjects(), "under recordings/")
@@ -57,14 +65,17 @@ def train_cmd(
     found = workspace_datasets(ws)
     names = known_subject_list(subjects, "--subjects", "subjects.train", dataset_subjects(found), "in the datasets")
     params_ = train_params(optimizer, seed)
+    for kind, ds in found.items():
+        if not select(ds, names).any():
+            raise UserError(f"the {kind.upper()} dataset has no samples of {', '.join(names)}")
+    choices = _choose(found, names, params_) if model == "auto" else {}
+    per_kind = {kind: (choices[kind].winner_,) if choices else methods for kind in found}
     heads = []
     with progress() as bar:
-        task = bar.add_task("train", total=len(found) * len(methods))
+        task = bar.add_task("train", total=sum(map(len, per_kind.values())))
         for kind, ds in found.items():
             rows = select(ds, names)
-            if not rows.any():
-                raise UserError(f"the {kind.upper()} dataset has no samples of {', '.join(names)}")
-            for method in methods:
+            for method in per_kind[kind]:
                 bar.update(task, description=f"{kind.upper()} {method}")
                 heads.append(fit_head(kind, method, ds.x[rows], labels(ds)[rows], params_, ds.meta["eta"]))
                 bar.advance(task)
@@ -73,6 +84,8 @@ def train_cmd(
     record = {"subjects": names, "params": vars(params_), "feature_spec": first.meta.get("spec"),
               "eta": found["dg"].meta["eta"] if "dg" in found else None,
               "datasets": {k: sha256_file(dataset_path(ws, k)) for k in found}}
+    if choices:
+        record["choice"] = {kind: c.record() for kind, c in choices.items()}
     with keeping(ws.root, "train", [folder]) as kept:
         out = store.save(heads, folder, record)
     for h in heads:
@@ -80,6 +93,27 @@ def train_cmd(
         console.print(f"{h.kind.upper()} {h.method}: {len(h.classes)} classes in {h.fit_seconds:.2f} s{extra}")
     say_kept(kept.line("trained", store.trained_on(kept.previous(folder))))
     echo(out)
+
+
+def _choose(found: dict[str, Any], names: list[str], params_: Any) -> dict[str, Any]:
+    """``--model auto``: each kind's nested leave-subject-out, under a progress bar, and a table per kind."""
+    from rich.table import Table
+
+    from pipeline.selection import choose
+
+    with progress() as bar:
+        task = bar.add_task("choose", total=None)  # the pipeline gives the total with the first tick
+        choices = choose(found, names, params_, lambda what, total: bar.update(task, description=what, total=total, advance=1))
+    for kind, c in choices.items():
+        table = Table(title=f"{kind.upper()}: nested leave-subject-out on {','.join(c.subjects_)} ({c.seconds_:.1f} s)")
+        for column in ("method", "accuracy", "per subject", ""):
+            table.add_column(column)
+        runner_up = c.margin_
+        for method, score in c.scores_.items():
+            mark = "" if method != c.winner_ else "winner" + (f", +{100 * runner_up[1]:.1f} points over {runner_up[0]}" if runner_up else "")
+            table.add_row(method, f"{100 * score:.1f} %", ", ".join(f"{s} {100 * a:.1f}" for s, a in c.per_subject_[method].items()), mark)
+        console.print(table)
+    return choices
 
 
 def eval_cmd(

@@ -240,6 +240,19 @@ def evaluation_samples(datasets: Mapping[str, Any], training_subjects: list[str]
     return bundled.by_subject(datasets, [s for s in everyone if s not in training_subjects])
 
 
+def head_methods(record: Mapping[str, Any], kinds: list[str], model: str) -> dict[str, str]:
+    """Each kind's method in the bundle: ``model``, or with ``auto`` the winner of the training
+    record's choice (``hri train --model auto``), which may differ between kinds."""
+    if model != "auto":
+        return {kind: model for kind in kinds}
+    choice = record.get("choice", {})
+    missing = [kind for kind in kinds if kind not in choice]
+    if missing:
+        raise UserError(f"--model auto ships the heads hri train --model auto chose, and the trained models hold no choice for "
+                        f"{', '.join(k.upper() for k in missing)}: run hri train --model auto, or export --model mlp, svm, cnn or rf")
+    return {kind: choice[kind]["winner"] for kind in kinds}
+
+
 def manifest_info(datasets: Mapping[str, Any], record: Mapping[str, Any], calibration: Any | None, calibration_sha256: str | None,
                   notes: list[str]) -> dict[str, Any]:
     """The manifest's descriptive fields: what the datasets (by kind), the training record and
@@ -256,7 +269,8 @@ def manifest_info(datasets: Mapping[str, Any], record: Mapping[str, Any], calibr
         "layout": first.meta["layout"], "feature_spec": {**first.meta["spec"], "eta": eta},
         "segmentation": segmentation_info(calibration, calibration_sha256), "gates": gates.fit(datasets, record["subjects"]),
         "training": {"subjects": record["subjects"], "params": record["params"], "datasets": record["datasets"],
-                     "dataset_mode": first.meta["mode"], "notes": notes},
+                     "dataset_mode": first.meta["mode"], "notes": notes,
+                     **({"choice": record["choice"]} if "choice" in record else {})},
         "producer": producer_versions(),
     }
 

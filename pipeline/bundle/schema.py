@@ -157,13 +157,15 @@ _FIGURES = record({"accuracy": number(), "wilson": items(number(), 2, 2), "n": i
                   {"correct": integer(0, 2**53)})
 
 
+_CHOICE = record({"winner": text(allowed=METHODS), "scores": mapping(number(), len(METHODS))},
+                 {"per_subject": mapping(mapping(number()), len(METHODS)), "subjects": items(text()), "seconds": number()})
 _TOP = record(
     {"format": text(), "format_version": integer(0, 2**31), "version": text(32), "heads": anything, "layout": anything,
      "feature_spec": record({"eta": integer(2, MAX_FEATURES)}), "reference": anything, "content_sha256": sha256},
     {"segmentation": _SEGMENTATION, "gates": _gates,
      "parity": mapping(record({"samples": integer(0, 2**53), "max_abs_diff": number(), "argmax_equal": boolean})),
      "training": record({}, {"subjects": items(text()), "datasets": mapping(sha256), "notes": items(text(1000)),
-                             "dataset_mode": text(), "params": anything}),
+                             "dataset_mode": text(), "params": anything, "choice": mapping(_CHOICE, 2)}),
      "evaluation": anything, "producer": mapping(text())})
 #: ``evaluation`` by format version: 3 the heads' own figures with their method, 2 hri eval's flat metrics.
 _EVALUATION = {2: mapping(number()), 3: record({"method": text(1000), "heads": mapping(_FIGURES, 2)})}
