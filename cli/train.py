@@ -101,7 +101,7 @@ def _choose(found: dict[str, Any], names: list[str], params_: Any) -> dict[str, 
 
     from pipeline.selection import choose
 
-    with progress() as bar:
+    with progress(transient=True) as bar:
         task = bar.add_task("choose", total=None)  # the pipeline gives the total with the first tick
         choices = choose(found, names, params_, lambda what, total: bar.update(task, description=what, total=total, advance=1))
     for kind, c in choices.items():
