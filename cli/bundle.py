@@ -49,20 +49,13 @@ def export_cmd(
     from pipeline.fileio import sha256_file
     from pipeline.models import store
     from pipeline.segmentation.store import load_calibration
-    from pipeline.training import STORABLE
 
     ws = workspace()
     key = load_private(sign) if sign else None
-    if model is not None and model not in STORABLE + ("auto",):
-        raise UserError(f"--model must be one of {', '.join(STORABLE)} or auto, got {model!r}")
     heads, record = store.load(models or ws.artifacts / "models")
     found = export.pick_heads(workspace_datasets(ws), head_kinds)
     default = "auto" if "choice" in record else params().get("export.model")  # the choice of hri train --model auto, if made
-    methods = export.head_methods(record, list(found), model or default)
-    missing = {m: [k.upper() for k in found if methods[k] == m and (k, m) not in heads] for m in dict.fromkeys(methods.values())}
-    if any(missing.values()):
-        raise UserError("no trained " + "; ".join(f"{m} head for {', '.join(kinds)}" for m, kinds in missing.items() if kinds)
-                        + f" (run hri train --model {next(m for m, kinds in missing.items() if kinds)})")
+    methods = export.head_methods(record, heads, list(found), model or default)
     for kind in found:
         now = sha256_file(dataset_path(ws, kind))
         if record.get("datasets", {}).get(kind) != now:

@@ -240,17 +240,24 @@ def evaluation_samples(datasets: Mapping[str, Any], training_subjects: list[str]
     return bundled.by_subject(datasets, [s for s in everyone if s not in training_subjects])
 
 
-def head_methods(record: Mapping[str, Any], kinds: list[str], model: str) -> dict[str, str]:
+def head_methods(record: Mapping[str, Any], heads: Mapping[tuple[str, str], Head], kinds: list[str], model: str) -> dict[str, str]:
     """Each kind's method in the bundle: ``model``, or with ``auto`` the winner of the training
-    record's choice (``hri train --model auto``), which may differ between kinds."""
-    if model != "auto":
-        return {kind: model for kind in kinds}
-    choice = record.get("choice", {})
-    missing = [kind for kind in kinds if kind not in choice]
-    if missing:
+    record's choice (``hri train --model auto``), which may differ between kinds; refuses a
+    method without a trained head (``heads`` by kind and method, :func:`pipeline.models.store.load`)."""
+    from pipeline.training import STORABLE
+
+    if model not in STORABLE + ("auto",):
+        raise UserError(f"--model must be one of {', '.join(STORABLE)} or auto, got {model!r}")
+    choice = record.get("choice", {}) if model == "auto" else {kind: {"winner": model} for kind in kinds}
+    if any(kind not in choice for kind in kinds):
         raise UserError(f"--model auto ships the heads hri train --model auto chose, and the trained models hold no choice for "
-                        f"{', '.join(k.upper() for k in missing)}: run hri train --model auto, or export --model mlp, svm, cnn or rf")
-    return {kind: choice[kind]["winner"] for kind in kinds}
+                        f"{', '.join(k.upper() for k in kinds if k not in choice)}: run hri train --model auto, or export --model mlp, svm, cnn or rf")
+    methods = {kind: choice[kind]["winner"] for kind in kinds}
+    missing = {m: [k.upper() for k in kinds if methods[k] == m and (k, m) not in heads] for m in dict.fromkeys(methods.values())}
+    if any(missing.values()):
+        raise UserError("no trained " + "; ".join(f"{m} head for {', '.join(ks)}" for m, ks in missing.items() if ks)
+                        + f" (run hri train --model {next(m for m, ks in missing.items() if ks)})")
+    return methods
 
 
 def manifest_info(datasets: Mapping[str, Any], record: Mapping[str, Any], calibration: Any | None, calibration_sha256: str | None,
