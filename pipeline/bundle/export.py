@@ -240,6 +240,26 @@ def evaluation_samples(datasets: Mapping[str, Any], training_subjects: list[str]
     return bundled.by_subject(datasets, [s for s in everyone if s not in training_subjects])
 
 
+def head_methods(record: Mapping[str, Any], heads: Mapping[tuple[str, str], Head], kinds: list[str], model: str) -> dict[str, str]:
+    """Each kind's method in the bundle: ``model``, or with ``auto`` the winner of the training
+    record's choice (``hri train --model auto``), which may differ between kinds; refuses a
+    method without a trained head (``heads`` by kind and method, :func:`pipeline.models.store.load`)."""
+    from pipeline.training import STORABLE
+
+    if model not in STORABLE + ("auto",):
+        raise UserError(f"--model must be one of {', '.join(STORABLE)} or auto, got {model!r}")
+    choice = record.get("choice", {}) if model == "auto" else {kind: {"winner": model} for kind in kinds}
+    if any(kind not in choice for kind in kinds):
+        raise UserError(f"--model auto ships the heads hri train --model auto chose, and the trained models hold no choice for "
+                        f"{', '.join(k.upper() for k in kinds if k not in choice)}: run hri train --model auto, or export --model mlp, svm, cnn or rf")
+    methods = {kind: choice[kind]["winner"] for kind in kinds}
+    missing = {m: [k.upper() for k in kinds if methods[k] == m and (k, m) not in heads] for m in dict.fromkeys(methods.values())}
+    if any(missing.values()):
+        raise UserError("no trained " + "; ".join(f"{m} head for {', '.join(ks)}" for m, ks in missing.items() if ks)
+                        + f" (run hri train --model {next(m for m, ks in missing.items() if ks)})")
+    return methods
+
+
 def manifest_info(datasets: Mapping[str, Any], record: Mapping[str, Any], calibration: Any | None, calibration_sha256: str | None,
                   notes: list[str]) -> dict[str, Any]:
     """The manifest's descriptive fields: what the datasets (by kind), the training record and
@@ -256,7 +276,8 @@ def manifest_info(datasets: Mapping[str, Any], record: Mapping[str, Any], calibr
         "layout": first.meta["layout"], "feature_spec": {**first.meta["spec"], "eta": eta},
         "segmentation": segmentation_info(calibration, calibration_sha256), "gates": gates.fit(datasets, record["subjects"]),
         "training": {"subjects": record["subjects"], "params": record["params"], "datasets": record["datasets"],
-                     "dataset_mode": first.meta["mode"], "notes": notes},
+                     "dataset_mode": first.meta["mode"], "notes": notes,
+                     **({"choice": record["choice"]} if "choice" in record else {})},
         "producer": producer_versions(),
     }
 
