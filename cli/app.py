@@ -10,7 +10,7 @@ from typing import NoReturn
 
 import typer
 
-from cli import bundle, common, dataset, deploy, plot, record, recordings, segmentation, train
+from cli import adapt, bundle, common, dataset, deploy, plot, record, recordings, segmentation, train
 
 app = typer.Typer(
     name="hri",
@@ -56,6 +56,7 @@ eval_app.callback(invoke_without_command=True)(train.eval_cmd)
 eval_app.command("segmentation")(segmentation.eval_segmentation)
 eval_app.command("stream")(train.eval_stream)
 app.add_typer(eval_app, name="eval", help="Evaluations: Table 2 (classifiers); segmentation (Table 1); stream (gestures from the stream).")
+app.command("adapt", short_help="Adapt a bundle to a new person from their 5-minute recording.")(adapt.adapt_cmd)
 app.command("export", short_help="Write a versioned ONNX bundle of the trained heads.")(bundle.export_cmd)
 app.add_typer(bundle.app, name="bundle", help="Inspect and verify bundles.")
 app.command("deploy", short_help="Run a bundle live: gestures -> PRTM -> robot, speech, screen.")(deploy.deploy_cmd)

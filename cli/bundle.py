@@ -116,6 +116,10 @@ def inspect_cmd(
     tr = m.get("training", {})
     table.add_row("training", f"subjects {','.join(tr.get('subjects', []))}; datasets "
                   + ", ".join(f"{k} {v[:12]}…" for k, v in tr.get("datasets", {}).items()))
+    if "adaptation" in m:
+        a = m["adaptation"]
+        table.add_row("adaptation", f"to {a['subject']} from bundle {a['base']['version']} ({a['base']['content_sha256'][:12]}…): "
+                      f"{a['method']}, {a['shots']} shots of each gesture from {a['recording']['path']}")
     table.add_row("evaluation", describe_evaluation(m.get("evaluation")))
     table.add_row("parity", ", ".join(f"{k.upper()} {p['max_abs_diff']:.1e} on {p['samples']}" for k, p in m.get("parity", {}).items()))
     table.add_row("producer", ", ".join(f"{k} {v}" for k, v in m.get("producer", {}).items()))

@@ -34,13 +34,16 @@ class WeightedRefit:
         self.eta = eta
 
     def fit(self, base: Head, x_train: np.ndarray, y_train: np.ndarray, shots_x: np.ndarray, shots_y: np.ndarray) -> Self:
-        if not len(shots_x):
-            self.head_ = base
-            return self
+        self.head_ = self.refit(base.kind, base.method, x_train, y_train, shots_x, shots_y) if len(shots_x) else base
+        return self
+
+    def refit(self, kind: str, method: str, x_train: np.ndarray, y_train: np.ndarray, shots_x: np.ndarray,
+              shots_y: np.ndarray) -> Head:
+        """The adapted head itself, for a base known only by its kind and method (a bundle's: its
+        weights are not needed, only how it was trained)."""
         x = np.concatenate([x_train, np.repeat(shots_x, self.weight, axis=0)])
         y = np.concatenate([np.asarray(y_train, dtype=object), np.repeat(np.asarray(shots_y, dtype=object), self.weight)])
-        self.head_ = fit_head(base.kind, base.method, x, y, self.params, self.eta)
-        return self
+        return fit_head(kind, method, x, y, self.params, self.eta)
 
     def predict_proba(self, x: np.ndarray) -> np.ndarray:
         return self.head_.predict_proba(x)

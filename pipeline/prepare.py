@@ -59,9 +59,15 @@ def make_calibration(ws: Workspace, subject: str, motion: MotionParams, owners: 
     else:
         recs = [newest_with(ws, s, CALIBRATION_KINDS) for s in owners]
     cal = calibrate(recs, subject, motion) if blocks is None else calibrate_by_count(recs, subject, blocks, motion, w_range)
-    with keeping(ws.root, "calibrate", calibration_outputs(ws, subject)) as kept:
+    return cal, *keep_calibration(ws, cal, plot)
+
+
+def keep_calibration(ws: Workspace, cal: Calibration, plot: bool = False) -> tuple[Path, str | None]:
+    """Save ``cal`` as its subject's calibration, keeping the files it replaces: its path and what
+    it replaced (:meth:`~pipeline.history.Kept.line`)."""
+    with keeping(ws.root, "calibrate", calibration_outputs(ws, cal.subject)) as kept:
         out = save_calibration(ws, cal, plot)
-    return cal, out, kept.line()
+    return out, kept.line()
 
 
 @dataclass(frozen=True)

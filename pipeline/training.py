@@ -8,7 +8,8 @@ and class probabilities come out; the one decision rule everywhere is their argm
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -33,6 +34,15 @@ class TrainParams:
     validation: float = 0.15
     max_iter: int = 1000
     seed: int = 0
+
+    @classmethod
+    def from_record(cls, record: Mapping[str, Any], source: str) -> TrainParams:
+        """The knobs as a training record or manifest stores them (``vars``, JSON: tuples as lists)."""
+        names = {f.name for f in fields(cls)}
+        if not isinstance(record, Mapping) or set(record) - names:
+            raise UserError(f"{source}: training params hold {', '.join(sorted(set(record) - names)) or repr(record)}, "
+                            f"not the knobs of this hri ({', '.join(sorted(names))})")
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in record.items()})
 
 
 def make_model(kind: str, method: str, params: TrainParams, channels: int = 12) -> Any:

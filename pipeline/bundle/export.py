@@ -279,7 +279,19 @@ def write(folder: Any, heads: Mapping[str, Head], held_out: Mapping[str, tuple[n
         draft = {"heads": {k: _head_info(k, h) for k, h in heads.items()}, "layout": info["layout"],
                  "feature_spec": info["feature_spec"]}
         version = mf.next_version(folder, draft, read_manifest)
-    mf.parse_version(version)
+    free_version(folder, version)
     data, manifest = build(heads, held_out, info, version, key, evaluate)
     path = write_new(folder / f"hri-{version}.onnx", lambda tmp: tmp.write_bytes(data), "--version")
     return path, manifest
+
+
+def free_version(folder: Any, version: str) -> str:
+    """``version`` if it is MAJOR.MINOR.PATCH and no bundle in ``folder`` has it yet (checked before
+    the work that precedes the write; the write itself never replaces a file either)."""
+    from pathlib import Path
+
+    mf.parse_version(version)
+    path = Path(folder) / f"hri-{version}.onnx"
+    if path.exists():
+        raise UserError(f"{path} exists; choose another --version")
+    return version

@@ -157,6 +157,13 @@ _FIGURES = record({"accuracy": number(), "wilson": items(number(), 2, 2), "n": i
                   {"correct": integer(0, 2**53)})
 
 
+#: ``hri adapt``'s record of whom a bundle was adapted to, from which base, recording and shots (pipeline.bundle.adapt).
+_ADAPTATION = record({"subject": text(64), "method": text(), "shots": integer(1, 10_000),
+                      "base": record({"version": text(32), "content_sha256": sha256}),
+                      "recording": record({"path": text(1000), "sha256": sha256})},
+                     {"weight": integer(1, 10_000), "samples": mapping(mapping(integer(0, 10_000), MAX_LABELS), 2)})
+
+
 _TOP = record(
     {"format": text(), "format_version": integer(0, 2**31), "version": text(32), "heads": anything, "layout": anything,
      "feature_spec": record({"eta": integer(2, MAX_FEATURES)}), "reference": anything, "content_sha256": sha256},
@@ -164,7 +171,7 @@ _TOP = record(
      "parity": mapping(record({"samples": integer(0, 2**53), "max_abs_diff": number(), "argmax_equal": boolean})),
      "training": record({}, {"subjects": items(text()), "datasets": mapping(sha256), "notes": items(text(1000)),
                              "dataset_mode": text(), "params": anything}),
-     "evaluation": anything, "producer": mapping(text())})
+     "evaluation": anything, "producer": mapping(text()), "adaptation": _ADAPTATION})
 #: ``evaluation`` by format version: 3 the heads' own figures with their method, 2 hri eval's flat metrics.
 _EVALUATION = {2: mapping(number()), 3: record({"method": text(1000), "heads": mapping(_FIGURES, 2)})}
 

@@ -24,8 +24,9 @@ def gesture_recordings(ws: Workspace, subjects: list[str], steps: bool = True) -
     return out
 
 
-def newest_with(ws: Workspace, subject: str, kinds: set[str]) -> Recording:
-    """The subject's newest intact recording that has steps of all ``kinds`` (damaged ones are passed over)."""
+def newest_with(ws: Workspace, subject: str, kinds: set[str], protocol: str = "segmentation") -> Recording:
+    """The subject's newest intact recording that has steps of all ``kinds`` (damaged ones are passed
+    over); the error names the ``protocol`` that records them."""
     for path in reversed(ws.subject_recordings(subject)):
         try:
             rec = read_recording(path)
@@ -34,4 +35,4 @@ def newest_with(ws: Workspace, subject: str, kinds: set[str]) -> Recording:
         if kinds <= {a.kind for a in rec.annotations}:
             return rec
     raise UserError(f"subject {subject} has no recording with {' and '.join(sorted(kinds))} steps under {ws.recordings}; "
-                    f"make one with: hri record --subject {subject} --protocol segmentation")
+                    f"make one with: hri record --subject {subject} --protocol {protocol}")
