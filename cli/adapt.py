@@ -17,6 +17,8 @@ def adapt_cmd(
                               "(the adapt protocol records 5)."),
     recording: Path | None = typer.Option(None, "--recording", "-r", help="The person's recording (default: their newest with "
                                           "calibration blocks and gesture steps, as hri record --protocol adapt makes)."),
+    thresholds: str = typer.Option("own", "--thresholds", help="Segmentation thresholds to ship: own (fitted by the GA on the "
+                                   "recording's calibration blocks, written to artifacts/calibration/<subject>.json) or base (the base bundle's)."),
     version: str | None = typer.Option(None, "--version", help="The new bundle's version X.Y.Z (default: the newest bundle's, bumped)."),
     sign: Path | None = typer.Option(None, "--sign", help="Sign the new bundle with this Ed25519 private key (PEM)."),
 ) -> None:
@@ -41,7 +43,7 @@ def adapt_cmd(
     with progress(transient=True) as bar:
         task = bar.add_task("adapt", total=None)
         done = adapt(workspace(), subject, motion_params(params()), bundle, shots, recording, version, key,
-                     on_step=lambda what: bar.update(task, description=what))
+                     thresholds=thresholds, on_step=lambda what: bar.update(task, description=what))
     m = done.manifest
     for kind, counts in done.shots.items():
         head = m["heads"][kind]
@@ -52,7 +54,10 @@ def adapt_cmd(
             echo(f"hri: warning: fewer than {shots} {kind.upper()} samples of {', '.join(labels)} were cut from {done.recording}: "
                  "those gestures are adapted to less (record again, or check the thresholds with hri plot segments)", err=True)
     seg = m["segmentation"]
-    console.print(f"thresholds of {subject}: {done.calibration} (w {seg['w']}, GA error {seg['calibration_error']:.3f})", highlight=False)
+    if done.calibration is None:
+        console.print(f"thresholds: the base bundle's ({seg['calibration']}, w {seg['w']})", highlight=False)
+    else:
+        console.print(f"thresholds of {subject}: {done.calibration} (w {seg['w']}, GA error {seg['calibration_error']:.3f})", highlight=False)
     say_kept(done.calibration_kept)
     console.print(f"bundle {m['version']} adapted to {subject} from {done.base} ({m['adaptation']['base']['version']}); parity "
                   + ", ".join(f"{k.upper()} {p['max_abs_diff']:.1e}" for k, p in m["parity"].items())

@@ -34,6 +34,7 @@ from pipeline.bundle import export
 from pipeline.bundle.load import Bundle, load, newest
 from pipeline.bundle.manifest import bundle_files
 from pipeline.errors import UserError
+from pipeline.evaluation.bundled import bundle_calibration
 from pipeline.features.spec import FeatureSpec
 from pipeline.fileio import sha256_file
 from pipeline.prepare import CALIBRATION_KINDS, keep_calibration
@@ -45,6 +46,8 @@ from pipeline.workspace import Workspace, check_subject
 
 #: How the manifest's ``adaptation.method`` names :class:`~pipeline.adaptation.WeightedRefit`.
 METHOD = "weighted refit"
+#: Whose thresholds an adapted bundle ships: the person's own (fitted here) or the base bundle's.
+THRESHOLDS = ("own", "base")
 #: The adapt protocol's repetitions of each gesture, ``hri adapt``'s default shots.
 SHOTS = 5
 
@@ -57,7 +60,7 @@ class Adapted:
     manifest: dict[str, Any]
     base: Path
     recording: Path
-    calibration: Path
+    calibration: Path | None  # the person's thresholds (None: the base's kept)
     calibration_kept: str | None  # what the new calibration replaced (the previous files are kept)
     shots: dict[str, dict[str, int]]  # kind -> label -> shots taken
     short: dict[str, list[str]]  # kind -> gestures with fewer shots than asked
@@ -135,13 +138,16 @@ def cut(rec: Recording, bundle: Bundle, cal: Calibration) -> dict[str, datasets.
 
 def adapt(ws: Workspace, subject: str, motion: MotionParams, bundle_path: Path | None = None, shots: int = SHOTS,
           recording: Path | None = None, version: str | None = None, key: Any = None, weight: int = 30,
-          on_step: Callable[[str], None] | None = None) -> Adapted:
+          thresholds: str = "own", on_step: Callable[[str], None] | None = None) -> Adapted:
     """Adapt the base bundle to ``subject`` from their recording (module docstring); ``motion``
-    holds the GA's knobs for their thresholds, ``key`` signs the new bundle."""
+    holds the GA's knobs for their thresholds (``thresholds`` own), or the base's are kept
+    (``base``: nothing but the bundle is written), ``key`` signs the new bundle."""
     say = on_step or (lambda _: None)
     subject = check_subject(subject)
     if shots < 1:
         raise UserError(f"--shots must be at least 1, got {shots}")
+    if thresholds not in THRESHOLDS:
+        raise UserError(f"--thresholds is {' or '.join(THRESHOLDS)}, got {thresholds!r}")
     if version is not None:
         export.free_version(ws.artifacts / "bundles", version)
     base = base_bundle(ws, bundle_path)
@@ -156,9 +162,12 @@ def adapt(ws: Workspace, subject: str, motion: MotionParams, bundle_path: Path |
     found = training_datasets(ws, bundle)
     seconds = {}
 
-    say(f"calibrating {subject} from {rec.path}")
     t = time.perf_counter()
-    cal = calibrate([rec], subject, motion)
+    if thresholds == "own":
+        say(f"calibrating {subject} from {rec.path}")
+        cal = calibrate([rec], subject, motion)
+    else:
+        cal = bundle_calibration(bundle, rec.layout)
     seconds["calibrate"] = time.perf_counter() - t
 
     say("cutting the gestures")
@@ -186,13 +195,17 @@ def adapt(ws: Workspace, subject: str, motion: MotionParams, bundle_path: Path |
 
     say("exporting and verifying")
     t = time.perf_counter()
-    cal_path, kept = keep_calibration(ws, cal)
+    if thresholds == "own":
+        cal_path, kept = keep_calibration(ws, cal)
+        cal_sha = sha256_file(cal_path)
+    else:
+        cal_path, kept, cal_sha = None, None, bundle.manifest["segmentation"].get("calibration_sha256")
     subjects = [*trained, subject]
     record = {"subjects": subjects, "params": bundle.manifest["training"].get("params", {}),
               "datasets": bundle.manifest["training"]["datasets"]}
     held, notes = export.held_out(found, subjects)
-    info = export.manifest_info(found, record, cal, sha256_file(cal_path), notes)
-    info["adaptation"] = {"subject": subject, "method": METHOD, "weight": weight, "shots": shots,
+    info = export.manifest_info(found, record, cal, cal_sha, notes)
+    info["adaptation"] = {"subject": subject, "method": METHOD, "weight": weight, "shots": shots, "thresholds": thresholds,
                           "base": {"version": bundle.version, "content_sha256": bundle.manifest["content_sha256"]},
                           "recording": {"path": _shown(rec.path, ws.root), "sha256": sha256_file(rec.path)},
                           "samples": counts}

@@ -161,7 +161,7 @@ _FIGURES = record({"accuracy": number(), "wilson": items(number(), 2, 2), "n": i
 _ADAPTATION = record({"subject": text(64), "method": text(), "shots": integer(1, 10_000),
                       "base": record({"version": text(32), "content_sha256": sha256}),
                       "recording": record({"path": text(1000), "sha256": sha256})},
-                     {"weight": integer(1, 10_000), "samples": mapping(mapping(integer(0, 10_000), MAX_LABELS), 2)})
+                     {"weight": integer(1, 10_000), "thresholds": text(allowed=("own", "base")), "samples": mapping(mapping(integer(0, 10_000), MAX_LABELS), 2)})
 
 
 _TOP = record(
