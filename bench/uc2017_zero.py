@@ -178,7 +178,8 @@ VARIANTS: dict[str, Variant] = {
     "et rank-all": Variant("all ranked per user", ranked("all"), "ExtraTrees 300", trees("et"), True),
 }
 
-#: Frozen from the development table (U1..U4 folds): the zero-shot choice and the transductive one.
+#: Frozen from the development table (U1..U4 folds, seeds 0-2): the highest pooled mean among the zero-shot
+#: variants (+0.37 +- 0.20 points over the SVM, within noise: not made a stored head) and among the transductive ones.
 FROZEN = {"zero-shot": "et centred", "transductive": "et rank-all"}
 
 
