@@ -13,8 +13,8 @@ the bundles compared, all from the same base:
 
 - base: the base bundle as it is (0 shots, the experts' thresholds): the baseline of the same run;
 - own thresholds: the base heads with the person's thresholds (``hri export --calibration``);
-- adapted k, base thresholds: ``hri adapt --shots 5 --thresholds base``;
-- adapted k: ``hri adapt --shots k`` for k = 1, 3, 5 (the person's thresholds and refit heads).
+- adapted k: ``hri adapt --shots k`` for k = 1, 3, 5 (heads refit, the base's thresholds: the default);
+- adapted 5, own thresholds: ``hri adapt --shots 5 --thresholds own`` (the person's thresholds too).
 
 Tested, in a second workspace holding only the person's test sessions (so that nothing of the
 adapt recording is scored): ``bench/adapt-test.yaml`` (seed 1: the 12 gestures 10 times, 3 s of
@@ -70,9 +70,9 @@ def variants(train: Path, person: str, seconds: list[float]) -> dict[str, Path]:
         seconds.append(time.perf_counter() - t)
         return train / path if not path.is_absolute() else path
 
-    out["adapted 5, base thresholds"] = adapt("--shots", "5", "--thresholds", "base")
     for k in SHOTS:
-        out[f"adapted {k}"] = adapt("--shots", str(k))  # the last writes the person's calibration, as a user's run would
+        out[f"adapted {k}"] = adapt("--shots", str(k))
+    out["adapted 5, own thresholds"] = adapt("--shots", "5", "--thresholds", "own")  # writes the person's calibration
     own = hri(train, "export", "--calibration", train / "artifacts" / "calibration" / f"{person}.json").strip().splitlines()[-1]
     out["own thresholds"] = train / own if not Path(own).is_absolute() else Path(own)
     return out
@@ -96,7 +96,7 @@ def score(test: Path, person: str, bundle: Path, sessions: list[Path]) -> dict:
 def table(results: dict[str, dict[str, dict]], prompts: dict[str, int]) -> str:
     """Mean over the people of each bundle's figures, and the difference to the base's per person."""
     names = list(next(iter(results.values())))
-    lines = ["| bundle | SG acc % | DG acc % | blocks found (SG, DG) | stream F1 % | Δ F1 vs base, points (range) | FA in work |",
+    lines = ["| bundle | SG acc % | DG acc % | blocks scored (SG, DG), of the prompts | stream F1 % | Δ F1 vs base, points (range) | FA in work |",
              "|---|---|---|---|---|---|---|"]
     people = list(results)
     for name in names:

@@ -17,23 +17,25 @@ def adapt_cmd(
                               "(the adapt protocol records 5)."),
     recording: Path | None = typer.Option(None, "--recording", "-r", help="The person's recording (default: their newest with "
                                           "calibration blocks and gesture steps, as hri record --protocol adapt makes)."),
-    thresholds: str = typer.Option("own", "--thresholds", help="Segmentation thresholds to ship: own (fitted by the GA on the "
-                                   "recording's calibration blocks, written to artifacts/calibration/<subject>.json) or base (the base bundle's)."),
+    thresholds: str = typer.Option("base", "--thresholds", help="Segmentation thresholds to ship and to cut the shots with: base "
+                                   "(the base bundle's, measured the better on new simulated people) or own (fitted by the GA on the "
+                                   "recording's calibration blocks, written to artifacts/calibration/<subject>.json)."),
     version: str | None = typer.Option(None, "--version", help="The new bundle's version X.Y.Z (default: the newest bundle's, bumped)."),
     sign: Path | None = typer.Option(None, "--sign", help="Sign the new bundle with this Ed25519 private key (PEM)."),
 ) -> None:
     """Adapt a bundle to a new person: their own segmentation thresholds and heads refit with their gestures.
 
     First record the person: hri record --subject H --protocol adapt (5 min: calibration blocks,
-    then 5 repetitions of each gesture). hri adapt then fits their thresholds with the GA
-    (artifacts/calibration/<subject>.json), cuts their gestures with them, and refits each of the
-    base bundle's heads, same method and knobs, on the samples it was trained on plus the person's
-    first k samples of each gesture counted 30 times each. The result is a new bundle version,
+    then 5 repetitions of each gesture). hri adapt then cuts their gestures with the base bundle's
+    thresholds (with --thresholds own, with their own, fitted by the GA on the calibration blocks:
+    artifacts/calibration/<subject>.json), and refits each of the base bundle's heads, same method
+    and knobs, on the samples it was trained on plus the person's first k samples of each gesture
+    counted 30 times each. The result is a new bundle version,
     parity-checked and verified like any export, whose manifest names the person, the base bundle,
     the recording and the shots (hri bundle inspect shows them).
 
     Example: hri adapt --subject H
-    Example: hri adapt --subject H --bundle artifacts/bundles/hri-1.0.0.onnx --shots 3 --sign keys/lab.key
+    Example: hri adapt --subject H --bundle artifacts/bundles/hri-1.0.0.onnx --thresholds own --sign keys/lab.key
     """
     from pipeline.bundle.adapt import adapt
     from pipeline.bundle.signing import load_private

@@ -25,13 +25,13 @@ def snapshot(root: Path) -> dict[str, bytes]:
 @pytest.fixture(scope="module")
 def adapted(deploy_workspace, tmp_path_factory):
     """The deploy workspace (MLP bundle 1.0.0 of A, B with the experts' thresholds) with adapt
-    recordings of two new people, H and I, and ``hri adapt --subject H`` run once."""
+    recordings of two new people, H and I, and ``hri adapt --subject H --thresholds own`` run once."""
     root = tmp_path_factory.mktemp("adapt") / "ws"
     shutil.copytree(deploy_workspace, root)
     for person in ("H", "I"):
         simulate(root / "recordings" / person / "20260106T090000Z.mcap", person, "adapt")
     base = (root / BUNDLES / "hri-1.0.0.onnx").read_bytes()
-    code, out, err = invoke_hri("adapt", "--subject", "H", cwd=root)
+    code, out, err = invoke_hri("adapt", "--subject", "H", "--thresholds", "own", cwd=root)
     assert code == 0, err
     return root, base, out
 
@@ -50,7 +50,7 @@ def test_adapt_writes_a_new_version_naming_the_person_the_base_and_the_shots(ada
     assert (root / BUNDLES / "hri-1.0.0.onnx").read_bytes() == base  # the base is untouched
     m, b = manifest(root / BUNDLES / "hri-1.0.1.onnx"), manifest(root / BUNDLES / "hri-1.0.0.onnx")
     a = m["adaptation"]
-    assert (a["subject"], a["shots"], a["method"]) == ("H", 5, "weighted refit")
+    assert (a["subject"], a["shots"], a["method"], a["thresholds"]) == ("H", 5, "weighted refit", "own")
     assert a["base"] == {"version": "1.0.0", "content_sha256": b["content_sha256"]}
     assert a["recording"] == {"path": "recordings/H/20260106T090000Z.mcap",
                               "sha256": sha256_file(root / "recordings/H/20260106T090000Z.mcap")}
@@ -108,10 +108,14 @@ def test_the_default_base_is_the_newest_bundle_not_adapted_to_someone(adapted, t
     ws = Path(shutil.copytree(root, tmp_path / "ws"))
     code, out, err = invoke_hri("adapt", "--subject", "I", "--shots", "2", cwd=ws)
     assert code == 0, err
-    a = manifest(ws / BUNDLES / "hri-1.0.2.onnx")["adaptation"]
-    assert (a["subject"], a["base"]["version"], a["shots"]) == ("I", "1.0.0", 2)
+    m = manifest(ws / BUNDLES / "hri-1.0.2.onnx")
+    a = m["adaptation"]
+    assert (a["subject"], a["base"]["version"], a["shots"], a["thresholds"]) == ("I", "1.0.0", 2, "base")
     assert set(a["samples"]["dg"].values()) == {2}
-    assert manifest(ws / BUNDLES / "hri-1.0.2.onnx")["training"]["subjects"] == ["A", "B", "I"]
+    assert m["training"]["subjects"] == ["A", "B", "I"]
+    # by default the base's thresholds travel on, and no calibration of I is written
+    assert m["segmentation"] == manifest(ws / BUNDLES / "hri-1.0.0.onnx")["segmentation"]
+    assert not (ws / "artifacts/calibration/I.json").exists()
 
 
 @pytest.mark.parametrize("args, says", [

@@ -3,14 +3,17 @@
 From the person's short guided recording (``hri record --protocol adapt``: calibration blocks,
 then k repetitions of each gesture) and a base bundle trained in this workspace:
 
-1. the person's own segmentation thresholds, the GA of eq. 1-3 on their calibration blocks;
-2. their gestures cut with those thresholds (or, for a bundle trained on oracle blocks, by the
-   prompts) into feature vectors of the bundle's spec; the shots are the first ``shots`` of each
-   class in recording order;
+1. the segmentation thresholds: the base bundle's (``thresholds`` base, the default), or the
+   person's own (``own``: the GA of eq. 1-3 on their calibration blocks). On new simulated people
+   the base's gave the adapted bundles the better live F1 (bench/adapt.py, development people):
+   the heads were trained on blocks cut with them;
+2. the person's gestures cut with those thresholds (or, for a bundle trained on oracle blocks, by
+   the prompts) into feature vectors of the bundle's spec; the shots are the first ``shots`` of
+   each class in recording order;
 3. each head refit as :class:`~pipeline.adaptation.WeightedRefit` does: on the samples the base
    was trained on (the workspace's datasets, checked by hash against the manifest), with the same
    method and knobs, plus the shots weighted;
-4. a new bundle version shipping the person's thresholds, parity-checked as any export
+4. a new bundle version shipping those thresholds, parity-checked as any export
    (:func:`pipeline.bundle.export.write`) and verified, whose manifest's ``adaptation`` names the
    subject, the base bundle, the recording and the shots.
 
@@ -46,8 +49,8 @@ from pipeline.workspace import Workspace, check_subject
 
 #: How the manifest's ``adaptation.method`` names :class:`~pipeline.adaptation.WeightedRefit`.
 METHOD = "weighted refit"
-#: Whose thresholds an adapted bundle ships: the person's own (fitted here) or the base bundle's.
-THRESHOLDS = ("own", "base")
+#: Whose thresholds an adapted bundle ships: the base bundle's (the default) or the person's own (fitted here).
+THRESHOLDS = ("base", "own")
 #: The adapt protocol's repetitions of each gesture, ``hri adapt``'s default shots.
 SHOTS = 5
 
@@ -138,10 +141,10 @@ def cut(rec: Recording, bundle: Bundle, cal: Calibration) -> dict[str, datasets.
 
 def adapt(ws: Workspace, subject: str, motion: MotionParams, bundle_path: Path | None = None, shots: int = SHOTS,
           recording: Path | None = None, version: str | None = None, key: Any = None, weight: int = 30,
-          thresholds: str = "own", on_step: Callable[[str], None] | None = None) -> Adapted:
+          thresholds: str = "base", on_step: Callable[[str], None] | None = None) -> Adapted:
     """Adapt the base bundle to ``subject`` from their recording (module docstring); ``motion``
-    holds the GA's knobs for their thresholds (``thresholds`` own), or the base's are kept
-    (``base``: nothing but the bundle is written), ``key`` signs the new bundle."""
+    holds the GA's knobs for their own thresholds (``thresholds`` own; with base, the default,
+    the base bundle's are kept and nothing but the bundle is written), ``key`` signs the new bundle."""
     say = on_step or (lambda _: None)
     subject = check_subject(subject)
     if shots < 1:
@@ -201,8 +204,9 @@ def adapt(ws: Workspace, subject: str, motion: MotionParams, bundle_path: Path |
     else:
         cal_path, kept, cal_sha = None, None, bundle.manifest["segmentation"].get("calibration_sha256")
     subjects = [*trained, subject]
-    record = {"subjects": subjects, "params": bundle.manifest["training"].get("params", {}),
-              "datasets": bundle.manifest["training"]["datasets"]}
+    training = bundle.manifest["training"]
+    record = {"subjects": subjects, "params": training.get("params", {}), "datasets": training["datasets"],
+              **({"choice": training["choice"]} if "choice" in training else {})}  # how the base's heads were chosen
     held, notes = export.held_out(found, subjects)
     info = export.manifest_info(found, record, cal, cal_sha, notes)
     info["adaptation"] = {"subject": subject, "method": METHOD, "weight": weight, "shots": shots, "thresholds": thresholds,
