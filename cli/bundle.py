@@ -16,8 +16,9 @@ app = typer.Typer(help="Inspect and verify bundles.", no_args_is_help=True)
 
 def export_cmd(
     models: Path | None = typer.Option(None, "--models", help="Trained models (default: artifacts/models)."),
-    model: str | None = typer.Option(None, "--model", help="Which heads go in: mlp (the paper's), svm, cnn (DG only), rf, or auto (each kind's "
-                                     "winner of hri train --model auto; the default when the models hold that choice, else params.yaml export.model)."),
+    model: str | None = typer.Option(None, "--model", help="Which heads go in: mlp (the paper's), svm, rf, cnn or rocket (DG only: a 1-D CNN, "
+                                     "MiniRocket), or auto (each kind's winner of hri train --model auto; the default when the models "
+                                     "hold that choice, else params.yaml export.model)."),
     version: str | None = typer.Option(None, "--version", help="Semantic version X.Y.Z (default: the newest bundle's, "
                                        "bumped: patch if labels, inputs, layout and features are unchanged, else minor)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds to ship "
@@ -67,7 +68,7 @@ def export_cmd(
     path, manifest = export.write(ws.artifacts / "bundles", {k: heads[(k, m)] for k, m in methods.items()}, held_out, info, version, key,
                                   export.evaluation_samples(found, record["subjects"]))
     for kind, p in manifest["parity"].items():
-        console.print(f"{kind.upper()} {methods[kind]}: ONNX Runtime = {'scikit-learn' if methods[kind] in store.ONNX else 'torch'} on "
+        console.print(f"{kind.upper()} {methods[kind]}: ONNX Runtime = {'torch' if methods[kind] in store.TORCH else 'the stored ONNX head'} on "
                       f"{p['samples']} held-out samples (max |Δp| {p['max_abs_diff']:.1e}, same decisions)")
     evaluation = manifest["evaluation"]
     if evaluation["heads"]:

@@ -24,8 +24,8 @@ def train_params(optimizer: str | None, seed: int | None):
 
 def train_cmd(
     subjects: str | None = typer.Option(None, "--subjects", help="Whose samples to train on (default: params.yaml subjects.train; the paper: A,B)."),
-    model: str = typer.Option("all", "--model", help="mlp, svm, all (both), cnn (DG datasets only), rf (a random forest), or auto "
-                              "(per kind the method with the best nested leave-subject-out accuracy on the training subjects)."),
+    model: str = typer.Option("all", "--model", help="mlp, svm, all (both), rf (a random forest), cnn or rocket (DG datasets only: a 1-D CNN, "
+                              "MiniRocket), or auto (per kind the method with the best nested leave-subject-out accuracy on the training subjects)."),
     optimizer: str | None = typer.Option(None, "--optimizer", help="scg (Moller's scaled conjugate gradient, as the paper) or adam (train.optimizer)."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of the initial weights, the validation split and the SVM (train.seed)."),
 ) -> None:
@@ -124,7 +124,7 @@ def eval_cmd(
     baselines: bool | None = typer.Option(None, "--baselines/--no-baselines", help="Also run RF (SG and DG), 1-NN DTW and MiniRocket (DG) (eval.baselines)."),
     seed: int | None = typer.Option(None, "--seed", help="Seed of every model (eval.seed)."),
     methods: str = typer.Option("mlp,svm", "--methods", help="Heads to evaluate besides the baselines, comma-separated: "
-                                "mlp, svm (the paper's), cnn (DG only: a small 1-D convolutional net), rf (a random forest; DG: on window statistics)."),
+                                "mlp, svm (the paper's), cnn (DG only: a small 1-D convolutional net), rf (a random forest; DG: on window statistics), rocket (DG only: MiniRocket as a head)."),
     bundle: Path | None = typer.Option(None, "--bundle", help="Evaluate this bundle's own heads (the deployed file, in ONNX Runtime) "
                                        "instead of training models: -> artifacts/reports/eval-bundle-<version>.{md,json}."),
 ) -> None:
@@ -185,7 +185,7 @@ def eval_stream(
     gestures: str = typer.Option("default", "--gestures", help="Command-to-gesture mapping, as hri deploy takes it (its Stop is recognised while held)."),
     order: str | None = typer.Option(None, "--order", help="For recordings without prompted steps: the gestures each performs, in order, "
                                      "e.g. G1,G2,G3 (default: the order of an order-labelled DG dataset in the workspace)."),
-    model: str | None = typer.Option(None, "--model", help="With --leave-subject-out: the heads' method, mlp, svm, rf or cnn "
+    model: str | None = typer.Option(None, "--model", help="With --leave-subject-out: the heads' method, mlp, svm, rf, cnn or rocket "
                                      "(DG only; default: params.yaml export.model)."),
     seed: int | None = typer.Option(None, "--seed", help="With --leave-subject-out: seed of the held-out heads (train.seed)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds (default: the bundle's)."),

@@ -19,7 +19,10 @@ from pipeline.errors import UserError
 from pipeline.features.scaling import RangeScaler
 
 METHODS = ("mlp", "svm")  # the paper's
-STORABLE = METHODS + ("cnn", "rf")  # heads hri stores and exports; cnn is for DGs, rf a forest (beyond the paper)
+#: Heads hri stores and exports (beyond the paper: cnn, rf a forest, rocket the MiniRocket baseline as a head).
+STORABLE = METHODS + ("cnn", "rf", "rocket")
+#: Methods that classify DG series only (make_model refuses them for SGs).
+DG_ONLY = ("cnn", "rocket")
 BASELINES = {"sg": ("rf",), "dg": ("rf", "dtw", "minirocket")}
 
 
@@ -56,9 +59,9 @@ def make_model(kind: str, method: str, params: TrainParams, channels: int = 12) 
         from pipeline.models.svm import GestureSVM
 
         return GestureSVM(seed=params.seed)
+    if method in DG_ONLY and kind != "dg":
+        raise UserError(f"{method} heads classify DG series; use mlp or svm for SGs")
     if method == "cnn":
-        if kind != "dg":
-            raise UserError("cnn heads classify DG series; use mlp or svm for SGs")
         from pipeline.models.cnn import GestureCNN
 
         return GestureCNN(channels=channels, seed=params.seed)
@@ -70,7 +73,7 @@ def make_model(kind: str, method: str, params: TrainParams, channels: int = 12) 
 
     if method == "dtw":
         return baselines.DtwNearestNeighbour(eta_channels=channels)
-    if method == "minirocket":
+    if method in ("minirocket", "rocket"):  # one model: the baseline, and the head stored as ONNX
         return baselines.MiniRocket(seed=params.seed, eta_channels=channels)
     raise UserError(f"unknown model {method!r}: use {', '.join(STORABLE)}")
 

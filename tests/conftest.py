@@ -78,6 +78,13 @@ def invoke_hri(*args: str | os.PathLike, cwd: str | os.PathLike | None = None,
     return code, out.getvalue(), err.getvalue()
 
 
+def run_steps(root: Path, *commands: tuple[str, ...]) -> None:
+    """Run each ``hri`` command in workspace ``root``, in order; a failure fails with its error."""
+    for args in commands:
+        code, _, err = invoke_hri(*args, cwd=root)
+        assert code == 0, f"hri {' '.join(args)}: {err}"
+
+
 def wait_until(condition: Callable[[], bool], timeout_s: float = 3.0) -> bool:
     """Poll ``condition()`` (another thread's doing: a server's, a fake robot's) until it holds or
     ``timeout_s`` passes; whether it came true."""

@@ -101,7 +101,7 @@ def test_one_training_subject_is_refused():
 
 def test_candidates_are_the_storable_methods_the_kind_takes(monkeypatch):
     assert candidates("sg") == ("mlp", "svm", "rf")  # make_model refuses cnn for SGs
-    assert candidates("dg") == ("mlp", "svm", "cnn", "rf")
+    assert candidates("dg") == ("mlp", "svm", "cnn", "rf", "rocket")
     monkeypatch.setattr(selection, "STORABLE", selection.STORABLE + ("minirocket",))  # a method stored later is a candidate
     assert candidates("dg")[-1] == "minirocket"
 
@@ -171,7 +171,7 @@ def test_mixed_methods_bundle_loads_and_verifies(ws):
     (folder / "training.json").write_text(json.dumps(record))
     code, out, err = invoke_hri("export", "--model", "auto", cwd=ws)
     assert code == 0, err
-    assert "SG svm: ONNX Runtime = scikit-learn" in out and "DG mlp: ONNX Runtime = torch" in out
+    assert "SG svm: ONNX Runtime = the stored ONNX head" in out and "DG mlp: ONNX Runtime = torch" in out
     path = ws / "artifacts/bundles/hri-1.0.0.onnx"
     assert _bundle_methods(path) == {"sg": "svm", "dg": "mlp"}
     bundle = load_bundle(path)

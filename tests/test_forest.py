@@ -9,7 +9,7 @@ import numpy as np
 import onnx
 import onnxruntime as ort
 import pytest
-from conftest import invoke_hri
+from conftest import invoke_hri, run_steps
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -132,9 +132,7 @@ def test_rf_is_a_head_and_a_baseline_once():
 def forest_ws(gesture_workspace, tmp_path_factory):
     root = tmp_path_factory.mktemp("forest") / "ws"
     shutil.copytree(gesture_workspace, root)
-    for args in (("train", "--subjects", "A,B", "--model", "rf"), ("export", "--model", "rf")):
-        code, _, err = invoke_hri(*args, cwd=root)
-        assert code == 0, f"hri {' '.join(args)}: {err}"
+    run_steps(root, ("train", "--subjects", "A,B", "--model", "rf"), ("export", "--model", "rf"))
     return root
 
 

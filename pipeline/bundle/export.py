@@ -3,9 +3,9 @@
 Each head becomes a graph from float32 ``<kind>_features`` (n, d) to float32
 ``<kind>_probabilities`` (n, k): the [-1, 1] scaling (eq. 14-15) as Mul and Add, then the
 network written node by node (:mod:`pipeline.bundle.networks`, softmax included) or the stored skl2onnx SVM or
-random forest graph (the forest's computes the DG window statistics from the raw vector first; the
-probability tensor only: libsvm's vote and the trees' label outputs are dropped, the decision rule is the argmax of the
-probabilities, offline and live). Before the bundle is written, ONNX Runtime's outputs, run
+random forest graph (the forest's computes the DG window statistics from the raw vector first) or MiniRocket's
+(:mod:`pipeline.models.rocket`), the probability tensor only (libsvm's vote and the trees' label outputs are dropped:
+the decision rule is the argmax of the probabilities, offline and live). Before the bundle is written, ONNX Runtime's outputs, run
 as the runtime runs them, are compared with the heads' own (torch, or the SVM as converted
 right after fitting, see :func:`pipeline.models.svm.GestureSVM.to_onnx`, :mod:`pipeline.models.forest`) on held-out samples,
 and the graph is scored on the subjects its heads were not trained on: the manifest's
@@ -25,6 +25,7 @@ from pipeline.bundle import manifest as mf
 from pipeline.errors import UserError
 from pipeline.evaluation import bundled
 from pipeline.evaluation.bundled import Samples
+from pipeline.models.store import ONNX
 from pipeline.training import Head
 
 #: The ai.onnx opset of every head graph (skl2onnx produces it; the torch heads are written in it).
@@ -55,7 +56,7 @@ def _torch_graph(head: Head) -> onnx.ModelProto:
 
 
 def _onnx_graph(head: Head) -> onnx.ModelProto:
-    """A head stored as ONNX (the SVM's float32 graph, the forest's float64 one) behind the scaling,
+    """A head stored as ONNX (the SVM's float32 graph, the forest's and MiniRocket's float64 ones) behind the scaling,
     computed in the graph's own input type, from float32 ``features``."""
     from onnx import TensorProto
 
@@ -83,9 +84,9 @@ def head_graph(head: Head) -> onnx.ModelProto:
     """One head as ONNX: float32 ``features`` (n, d) -> float32 ``probabilities`` (n, k)."""
     if head.method in ("mlp", "cnn"):
         return _torch_graph(head)
-    if head.method in ("svm", "rf"):
+    if head.method in ONNX:
         return _onnx_graph(head)
-    raise UserError(f"{head.method} heads cannot go into a bundle (only mlp, svm, cnn and rf)")
+    raise UserError(f"{head.method} heads cannot go into a bundle (only mlp, svm, cnn, rf and rocket)")
 
 
 def combine(graphs: Mapping[str, onnx.ModelProto]) -> onnx.ModelProto:

@@ -23,7 +23,7 @@ ECHO = 60
 MAX_TEXT = 200
 #: Most labels a head may have, features it may take and reference samples it may keep.
 MAX_LABELS, MAX_FEATURES, MAX_REFERENCES = 1000, 100_000, 10_000
-METHODS = ("mlp", "svm", "cnn", "rf")
+METHODS = ("mlp", "svm", "cnn", "rf", "rocket")
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
 
 

@@ -31,7 +31,7 @@ PAPER_TABLE2: dict[str, dict[str, float]] = {
     }.items()
 }
 
-_NAMES = {"mlp": "MLP", "svm": "SVM", "rf": "RF", "dtw": "DTW", "minirocket": "MiniRocket"}
+_NAMES = {"mlp": "MLP", "svm": "SVM", "rf": "RF", "dtw": "DTW", "minirocket": "MiniRocket", "rocket": "MiniRocket head"}
 RF_NOTE = ("RF: a random forest on the SG vector as it is (one value per channel already) and on the DG vector's "
            "window statistics (per channel over the frames and their first difference: mean, sd, min, percentiles, max)")
 _MODES = {"table2": "trained on {train}, tested on every subject (the paper's protocol)",

@@ -1,7 +1,8 @@
 """DG classification baselines for Table 2, in the API of the gesture classifiers
 (``fit(X, y)``, ``predict_proba``, ``predict``, ``classes_``, ``fit_seconds_``):
 :class:`DtwNearestNeighbour` and :class:`MiniRocket`, which read the frame-major DG vectors
-(``pipeline.features.resample.flatten``) back as (n, channels, eta) series. The random forest,
+(``pipeline.features.resample.flatten``) back as (n, channels, eta) series. MiniRocket is also the
+``rocket`` DG head hri stores and exports, as ONNX (:mod:`pipeline.models.rocket`). The random forest,
 a baseline for both kinds and a head hri stores, is :mod:`pipeline.models.forest`.
 
 aeon and scikit-learn are imported where they are used, so importing this module stays cheap.
@@ -17,7 +18,7 @@ import numpy as np
 
 from pipeline.errors import UserError
 from pipeline.models.checks import check_frames, check_labels, check_samples
-from pipeline.models.svm import ArgmaxClassifier
+from pipeline.models.svm import OPSET, ArgmaxClassifier, check_conversion
 
 #: Ridge penalties searched by leave-one-out, as in MiniRocket's reference classifier.
 RIDGE_ALPHAS = np.logspace(-3, 3, 10)
@@ -109,19 +110,38 @@ class MiniRocket(_Fitted):
             raise UserError(f"MiniRocket needs at least {MINIROCKET_MIN_FRAMES} frames, got {series.shape[2]}")
         self.transform_ = Transform(n_kernels=self.n_kernels, n_jobs=1, random_state=self.seed).fit(series)
         self.scaler_ = StandardScaler(with_mean=False)
-        features = self.scaler_.fit_transform(self.transform_.transform(series))
+        features = self.scaler_.fit_transform(self._features(series))
         self.ridge_ = RidgeClassifierCV(alphas=RIDGE_ALPHAS).fit(features, codes)
         self.n_features_in_ = x.shape[1]
+        self.training_samples_ = x
         self.fit_seconds_ = time.perf_counter() - start
         return self
+
+    def _features(self, series: np.ndarray) -> np.ndarray:
+        """aeon's float32 PPV features, as float64: the scaling and the ridge work in float64, as the ONNX form does."""
+        return self.transform_.transform(series).astype(np.float64)
 
     def predict_proba(self, X: Any) -> np.ndarray:
         """Softmax of the ridge decision values (n, k), float64, columns in ``classes_`` order."""
         series = as_series(self._samples(X), self.eta_channels)
-        scores = self.ridge_.decision_function(self.scaler_.transform(self.transform_.transform(series)))
+        scores = self.ridge_.decision_function(self.scaler_.transform(self._features(series)))
         scores = np.asarray(scores, dtype=float)
         if scores.ndim == 1:  # two classes: one signed score for the second
             scores = np.column_stack([-scores, scores]) / 2
         scores = np.exp(scores - scores.max(axis=1, keepdims=True))
         return scores / scores.sum(axis=1, keepdims=True)
 
+
+    def to_onnx(self, tolerance: float = 1e-5) -> bytes:
+        """The fitted head as ONNX (:mod:`pipeline.models.rocket`): float64 input ``features`` (n, eta * channels),
+        float32 output ``probabilities`` (n, k), run by :class:`pipeline.models.svm.OnnxClassifier`.
+
+        Checked before it is returned: on the training samples, ONNX Runtime's probabilities must
+        match these within ``tolerance`` with the same argmax (UserError otherwise)."""
+        from pipeline.models.rocket import classifier_graph
+
+        ridge = self._fitted("ridge_")
+        data = classifier_graph(self.transform_, self.scaler_.scale_, ridge.coef_, ridge.intercept_,
+                                self.n_features_in_ // self.eta_channels, self.eta_channels, OPSET)
+        self.onnx_max_diff_ = check_conversion(self, data, self.training_samples_, tolerance, "MiniRocket", "training samples")
+        return data

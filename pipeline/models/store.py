@@ -2,7 +2,8 @@
 
 ``artifacts/models/`` holds, per head, ``<kind>-<method>.scaler.json`` and either
 ``<kind>-mlp.pt`` / ``dg-cnn.pt`` (a state dict read back with ``torch.load(weights_only=True)``) or
-``<kind>-svm.onnx`` / ``<kind>-rf.onnx`` (converted by skl2onnx right after fitting; run by onnxruntime), plus
+``<kind>-svm.onnx`` / ``<kind>-rf.onnx`` (converted by skl2onnx right after fitting) / ``dg-rocket.onnx``
+(:mod:`pipeline.models.rocket`), run by onnxruntime, plus
 ``training.json``: subjects, parameters, dataset hashes, timings and learning curves.
 """
 
@@ -19,7 +20,7 @@ from pipeline.training import Head
 
 TRAINING = "training.json"
 TORCH = ("mlp", "cnn")  # methods stored as torch state dicts
-ONNX = ("svm", "rf")  # methods stored as ONNX graphs
+ONNX = ("svm", "rf", "rocket")  # methods stored as ONNX graphs
 
 
 def save(heads: list[Head], folder: str | Path, record: dict[str, Any]) -> Path:
@@ -41,7 +42,7 @@ def save(heads: list[Head], folder: str | Path, record: dict[str, Any]) -> Path:
         if h.method in TORCH:
             entry.update(n_iter=h.model.n_iter_, best_iter=h.model.best_iter_, history=h.model.history_)
         else:
-            entry["onnx_max_diff"] = h.model.onnx_max_diff_  # against scikit-learn (SVM: support vectors, forest: training samples)
+            entry["onnx_max_diff"] = h.model.onnx_max_diff_  # against scikit-learn (SVM: support vectors, others: training samples)
         entries.append(entry)
     return write_json(folder / TRAINING, {**record, "heads": entries})
 

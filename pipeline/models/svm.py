@@ -18,7 +18,7 @@ import numpy as np
 from pipeline.errors import UserError
 from pipeline.models.checks import check_labels, check_samples
 
-#: The input types :class:`OnnxClassifier` runs: float32 (the SVM), float64 (the random forest).
+#: The input types :class:`OnnxClassifier` runs: float32 (the SVM), float64 (the random forest, MiniRocket).
 INPUT_TYPES = {"tensor(float)": np.float32, "tensor(double)": np.float64}
 #: ONNX opset of the SVM graph: the newest skl2onnx 1.20 is tested with; onnxruntime 1.32 runs it.
 OPSET = 21
@@ -111,7 +111,7 @@ class GestureSVM(ArgmaxClassifier):
 class OnnxClassifier(ArgmaxClassifier):
     """An ONNX classifier run by onnxruntime on the CPU: float32 or float64 input ``features`` (n, d), output
     ``probabilities`` (n, k) with columns in ``classes`` order (what :meth:`GestureSVM.to_onnx` and
-    :meth:`pipeline.models.forest.RandomForest.to_onnx` give). Samples are cast to the input's type; the probabilities come back as float64 rows renormalised to sum to 1."""
+    :meth:`pipeline.models.forest.RandomForest.to_onnx`, :meth:`pipeline.models.baselines.MiniRocket.to_onnx` give). Samples are cast to the input's type; the probabilities come back as float64 rows renormalised to sum to 1."""
 
     def __init__(self, model_bytes: bytes, classes: Sequence[Any] | np.ndarray):
         import onnxruntime as ort
