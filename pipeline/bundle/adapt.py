@@ -34,7 +34,7 @@ from pipeline import datasets
 from pipeline.adaptation import WeightedRefit
 from pipeline.artifacts import dataset_path, workspace_datasets
 from pipeline.bundle import export
-from pipeline.bundle.load import Bundle, load, newest
+from pipeline.bundle.load import Bundle, load, newest, read_manifest
 from pipeline.bundle.manifest import bundle_files
 from pipeline.errors import UserError
 from pipeline.evaluation.bundled import bundle_calibration
@@ -68,7 +68,7 @@ class Adapted:
     shots: dict[str, dict[str, int]]  # kind -> label -> shots taken
     short: dict[str, list[str]]  # kind -> gestures with fewer shots than asked
     verified: dict[str, float]  # kind -> the reference outputs' largest difference
-    seconds: dict[str, float]  # calibrate, samples, refit, export: wall clock
+    seconds: dict[str, float]  # calibrate (own thresholds), samples, refit, export: wall clock
 
 
 def base_bundle(ws: Workspace, path: Path | None) -> Path:
@@ -78,8 +78,6 @@ def base_bundle(ws: Workspace, path: Path | None) -> Path:
         return path
     folder = ws.artifacts / "bundles"
     newest(folder)  # the error when there is no bundle at all
-    from pipeline.bundle.load import read_manifest
-
     for _, found in reversed(bundle_files(folder)):
         if "adaptation" not in read_manifest(found):
             return found
@@ -165,13 +163,13 @@ def adapt(ws: Workspace, subject: str, motion: MotionParams, bundle_path: Path |
     found = training_datasets(ws, bundle)
     seconds = {}
 
-    t = time.perf_counter()
     if thresholds == "own":
         say(f"calibrating {subject} from {rec.path}")
+        t = time.perf_counter()
         cal = calibrate([rec], subject, motion)
+        seconds["calibrate"] = time.perf_counter() - t
     else:
         cal = bundle_calibration(bundle, rec.layout)
-    seconds["calibrate"] = time.perf_counter() - t
 
     say("cutting the gestures")
     t = time.perf_counter()
@@ -179,7 +177,7 @@ def adapt(ws: Workspace, subject: str, motion: MotionParams, bundle_path: Path |
     picked, counts, short = {}, {}, {}
     for kind, ds in own.items():
         if not len(ds.x):
-            raise UserError(f"{rec.path} gave no {kind.upper()} sample with {subject}'s thresholds")
+            raise UserError(f"{rec.path} gave no {kind.upper()} sample with the thresholds of {cal.subject}")
         rows, counts[kind] = pick_shots(ds, shots, bundle.labels[kind])
         picked[kind] = (ds.x[rows], labels(ds)[rows])
         short[kind] = [c for c, n in counts[kind].items() if n < shots]
