@@ -16,12 +16,12 @@ the bundles compared, all from the same base:
 - adapted k: ``hri adapt --shots k`` for k = 1, 3, 5 (heads refit, the base's thresholds: the default);
 - adapted 5, own thresholds: ``hri adapt --shots 5 --thresholds own`` (the person's thresholds too).
 
-Tested, in a second workspace holding only the person's test sessions (so that nothing of the
-adapt recording is scored): ``bench/adapt-test.yaml`` (seed 1: the 12 gestures 10 times, 3 s of
-rest) and a ``shift`` (seed 1: 6.3 min of work with 4 commands). ``hri eval --bundle`` scores the
-heads on the gestures cut with the bundle's own thresholds (accuracy of the blocks found, and how
-many prompts gave a block); ``hri eval stream`` replays both sessions through the live recognizer
-(event F1, false activations per hour of work). ``hri adapt``'s wall time is measured for every run.
+Tested on sessions recorded after it, each in a workspace of its own so that nothing of the adapt
+recording is scored: ``bench/adapt-test.yaml`` (seed 1: the 12 gestures 10 times, 3 s of rest) and
+a ``shift`` (seed 1: 6.3 min of work with 4 commands). ``hri eval --bundle`` scores the heads on the
+gesture session's blocks cut with the bundle's own thresholds (accuracy of the blocks scored, and
+how many there were for the prompts: a gesture cut in two gives two); ``hri eval stream`` replays
+both sessions through the live recognizer (event F1, false activations per hour of work). ``hri adapt``'s wall time is measured for every run.
 Writes ``artifacts/reports/adapt-<split>.{md,json}`` under the repository; never passes or fails.
 """
 
@@ -57,6 +57,12 @@ def copy_workspace(source: Path, to: Path) -> None:
         shutil.copy2(source / "params.yaml", to / "params.yaml")
 
 
+def recorded(ws: Path, printed: str) -> Path:
+    """The path ``hri record``, ``adapt`` or ``export`` printed last, absolute."""
+    path = Path(printed.strip().splitlines()[-1])
+    return path if path.is_absolute() else ws / path
+
+
 def variants(train: Path, person: str, seconds: list[float]) -> dict[str, Path]:
     """The bundles compared for ``person``: name -> path (module docstring); each adapt's wall time
     goes to ``seconds``."""
@@ -66,15 +72,14 @@ def variants(train: Path, person: str, seconds: list[float]) -> dict[str, Path]:
 
     def adapt(*args: str) -> Path:
         t = time.perf_counter()
-        path = Path(hri(train, "adapt", "--subject", person, "--bundle", base, *args).strip().splitlines()[-1])
+        path = recorded(train, hri(train, "adapt", "--subject", person, "--bundle", base, *args))
         seconds.append(time.perf_counter() - t)
-        return train / path if not path.is_absolute() else path
+        return path
 
     for k in SHOTS:
         out[f"adapted {k}"] = adapt("--shots", str(k))
     out["adapted 5, own thresholds"] = adapt("--shots", "5", "--thresholds", "own")  # writes the person's calibration
-    own = hri(train, "export", "--calibration", train / "artifacts" / "calibration" / f"{person}.json").strip().splitlines()[-1]
-    out["own thresholds"] = train / own if not Path(own).is_absolute() else Path(own)
+    out["own thresholds"] = recorded(train, hri(train, "export", "--calibration", train / "artifacts" / "calibration" / f"{person}.json"))
     return out
 
 
@@ -119,19 +124,18 @@ def main() -> None:
     args = parser.parse_args()
     people = args.people.split(",") if args.people else SPLITS[args.split]
     work = args.work or Path(tempfile.mkdtemp(prefix="hri-adapt-"))
-    train, test = work / "train", work / "test"
+    train, test, shift = work / "train", work / "test", work / "shift"
     copy_workspace(args.source, train)
     started = time.perf_counter()
     results: dict[str, dict[str, dict]] = {}
     seconds: list[float] = []
     for person in people:
         hri(train, "record", "--subject", person, "--protocol", "adapt", "--seed", "0")
-        sessions = [Path(hri(test, "record", "--subject", person, "--protocol", p, "--seed", "1").strip().splitlines()[-1])
-                    for p in (TEST_PROTOCOL, "shift")]
-        sessions = [test / s if not s.is_absolute() else s for s in sessions]
+        sessions = [recorded(ws, hri(ws, "record", "--subject", person, "--protocol", p, "--seed", "1"))
+                    for ws, p in ((test, TEST_PROTOCOL), (shift, "shift"))]
         bundles = variants(train, person, seconds)
         results[person] = {name: score(test, person, path, sessions) for name, path in bundles.items()}
-    prompts = {"sg": 8 * 10 * len(people) + 3 * len(people), "dg": 4 * 10 * len(people) + 1 * len(people)}
+    prompts = {"sg": 8 * 10 * len(people), "dg": 4 * 10 * len(people)}  # the gesture sessions' steps
     text = "\n".join([
         f"# hri adapt on new simulated people ({args.split}: {', '.join(people)})", "",
         f"From `{args.source}` (base bundle {BASE}); test sessions: {TEST_PROTOCOL.name} and shift, seed 1, per person. "
