@@ -64,5 +64,5 @@ def adapt_cmd(
     console.print(f"bundle {m['version']} adapted to {subject} from {done.base} ({m['adaptation']['base']['version']}); parity "
                   + ", ".join(f"{k.upper()} {p['max_abs_diff']:.1e}" for k, p in m["parity"].items())
                   + ", verified; " + ", ".join(f"{k} {v:.1f} s" for k, v in done.seconds.items()), highlight=False)
-    console.print(f"run it: hri deploy --bundle {done.path}", highlight=False)
+    console.print(f"run it: hri deploy {done.path}", highlight=False)
     echo(done.path)

@@ -50,7 +50,7 @@ def test_the_walkthrough_commands_are_hri_commands_with_options_it_knows():
     """Each ``hri ...`` line of the walkthrough parses: ``--help`` of its command lists every option used."""
     lines = _fenced((ROOT / "README.md").read_text(), "## Your own workspace: a walkthrough")
     used = [shlex.split(line.split(" #")[0]) for line in lines if line.startswith("hri ")]
-    assert [words[1] for words in used] == ["record", "record", "record", "train", "eval", "export", "eval", "deploy", "recordings"]
+    assert [words[1] for words in used] == ["record", "record", "record", "train", "eval", "export", "eval", "deploy", "record", "adapt", "recordings"]
     for words in used:
         command = words[1:3] if words[1] == "recordings" else words[1:2]
         code, out, _ = invoke_hri(*command, "--help")
