@@ -118,11 +118,15 @@ def compare(runs: list[dict[str, float]], winner: str, rows: tuple[str, ...]) ->
     return {"row": best, "accuracy": _spread([r[best] for r in runs]), "difference": diff}
 
 
-def verdict(diff: dict) -> str:
-    """'below' / 'within noise' (inside one sd) / 'not below' for a winner - baseline difference."""
-    if diff["mean"] >= 0:
-        return "not below"
-    return "within noise" if -diff["mean"] <= diff["sd"] else "below"
+def verdict(winner: str, best: dict) -> str:
+    """The winner against the best baseline: the same row, 'within noise' (the mean difference inside
+    one sd of the per-seed differences), 'below' or 'above'."""
+    diff = best["difference"]
+    if winner == best["row"]:
+        return f"is that baseline ({winner})"
+    if abs(diff["mean"]) <= diff["sd"]:
+        return "within noise"
+    return "below" if diff["mean"] < 0 else "above"
 
 
 def run_dataset(spec: Spec, source: Path, work: Path, seeds: list[int]) -> dict:
@@ -153,7 +157,7 @@ def run_dataset(spec: Spec, source: Path, work: Path, seeds: list[int]) -> dict:
             "winner_test": _spread([r[winner] for r in runs]),
             "best": compare(runs, winner, tuple(runs[0])),
             "best_baseline": compare(runs, winner, baselines)}
-        out["kinds"][kind]["verdict"] = verdict(out["kinds"][kind]["best_baseline"]["difference"])
+        out["kinds"][kind]["verdict"] = verdict(winner, out["kinds"][kind]["best_baseline"])
     if spec.bundle:
         t = time.perf_counter()
         hri(ws, "export")
@@ -228,7 +232,10 @@ def main(argv: list[str] | None = None) -> None:
     md = (f"# Which head won, and by how much\n\n`bench/choice.py --datasets {','.join(names)} --seeds "
           f"{','.join(map(str, seeds))}`. The choice is `hri train --model auto` on DEV (nested leave-subject-out, "
           f"train seed from params.yaml); TEST accuracies are pooled over the TEST subjects, mean ± sd over the eval "
-          f"seeds; differences are per seed, in points. 'within noise': behind by at most one sd.\n\n{text}\n\n"
+          f"seeds; differences are per seed, in points. 'within noise': the difference is inside one sd. A bundle "
+          f"figure is `hri eval --bundle` on TEST: its heads are hri train's, fitted on every DEV session with the "
+          f"'none' samples, where hri eval's heads are fitted on the paper's sessions without them; 'on gestures' "
+          f"counts the samples whose true label is a gesture.\n\n{text}\n\n"
           f"Every row on TEST:\n\n{rows(results)}\n\nWall times (2 shared cores):\n\n{walls}\n")
     out = args.out
     write_atomic(out / "choice.md", lambda tmp: tmp.write_text(md))
