@@ -39,7 +39,7 @@ def train_cmd(
 
     With --model auto each kind's head is chosen first: every storable method is trained on all
     training subjects but one and tested on that one, in turn; the best pooled accuracy wins
-    (a tie: the earlier of mlp, svm, cnn, rf), only the winner is trained on all of them, and
+    (a tie: the earlier of mlp, svm, cnn, rf, rocket, said in a warning), only the winner is trained on all of them, and
     the choice is kept in the training record for hri export.
 
     Example: hri train --subjects A,B --model all --seed 0
@@ -113,6 +113,11 @@ def _choose(found: dict[str, Any], names: list[str], params_: Any) -> dict[str, 
             mark = "" if method != c.winner_ else "winner" + (f", +{100 * runner_up[1]:.1f} points over {runner_up[0]}" if runner_up else "")
             table.add_row(method, f"{100 * score:.1f} %", ", ".join(f"{s} {100 * a:.1f}" for s, a in c.per_subject_[method].items()), mark)
         console.print(table)
+        tied = [m for m, score in c.scores_.items() if m != c.winner_ and score == c.scores_[c.winner_]]
+        if tied:
+            echo(f"hri: warning: {kind.upper()}: {', '.join([c.winner_, *tied])} tie at {100 * c.scores_[c.winner_]:.1f} % on "
+                 f"{','.join(c.subjects_)}, so {c.winner_} by the order of the list; these subjects cannot tell the heads apart "
+                 "(more training subjects, or --model to choose)", err=True)
     return choices
 
 

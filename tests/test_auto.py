@@ -145,6 +145,8 @@ def test_train_auto_stores_only_the_winners_and_export_ships_them(gesture_worksp
     for kind, c in choice.items():
         assert c["winner"] == max(("mlp", "svm"), key=lambda m: c["scores"][m])
         assert f"{kind.upper()}: nested leave-subject-out on A,B" in out
+        tied = c["scores"]["mlp"] == c["scores"]["svm"]  # a tie is said: the subjects could not tell the heads apart
+        assert (f"hri: warning: {kind.upper()}: mlp, svm tie at" in err) == tied, err
     code, out, err = invoke_hri("export", cwd=root)
     assert code == 0, err
     path = root / "artifacts/bundles/hri-1.0.0.onnx"
