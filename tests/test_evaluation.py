@@ -113,3 +113,12 @@ def test_mcnemar_counts_discordant_pairs_only():
     assert mcnemar(a, b) == {"a_only": 2, "b_only": 1, "p": 1.0}
     assert mcnemar([True] * 3, [True] * 3)["p"] == 1.0
     assert mcnemar([True] * 12, [False] * 12)["p"] < 0.001
+
+
+def test_dg_only_methods_are_asked_of_the_dgs_alone():
+    """``hri eval --methods mlp,cnn`` on SG and DG datasets: the SGs get the MLP, the DGs both (no refusal)."""
+    from pipeline.evaluation.classification import _methods
+
+    assert _methods("sg", ["mlp", "cnn", "rocket"], True) == ("mlp", "rf")
+    assert _methods("dg", ["mlp", "cnn"], True) == ("mlp", "cnn", "rf", "dtw", "minirocket")
+    assert _methods("sg", ["cnn"], False) == ()
