@@ -188,6 +188,8 @@ def eval_stream(
     model: str | None = typer.Option(None, "--model", help="With --leave-subject-out: the heads' method, mlp, svm, rf, cnn or rocket "
                                      "(DG only; default: params.yaml export.model)."),
     seed: int | None = typer.Option(None, "--seed", help="With --leave-subject-out: seed of the held-out heads (train.seed)."),
+    shots: int = typer.Option(0, "--shots", min=0, help="With --leave-subject-out: refit each held-out bundle's heads with the first K "
+                              "of each gesture from its subject's earliest recordings, which are not replayed (0: none)."),
     calibration: Path | None = typer.Option(None, "--calibration", "-c", help="Segmentation thresholds (default: the bundle's)."),
     zone: float = typer.Option(1.0, "--zone", help="Interaction zone radius, m, as hri deploy (inf: no gate; no gate either for recordings without UWB)."),
     early_end: float | None = typer.Option(None, "--early-end", min=0.0, help="Seconds of stillness after which a DG the classifier "
@@ -210,6 +212,7 @@ def eval_stream(
 
     Example: hri eval stream recordings/C/shift.mcap
     Example: hri eval stream --leave-subject-out
+    Example: hri eval stream --leave-subject-out --shots 3
     """
     from pipeline.evaluation.heldout import Recipe
     from pipeline.evaluation.outputs import stream_outputs
@@ -223,11 +226,11 @@ def eval_stream(
                         tolerance, calibration)
     from pipeline.training import STORABLE
 
-    if not leave_subject_out and (model is not None or seed is not None):
-        raise UserError("--model and --seed make the held-out bundles: they go with --leave-subject-out")
+    if not leave_subject_out and (model is not None or seed is not None or shots):
+        raise UserError("--model, --seed and --shots make the held-out bundles: they go with --leave-subject-out")
     if model is not None and model not in STORABLE:
         raise UserError(f"--model must be one of {', '.join(STORABLE)}, got {model!r}")
-    recipe = Recipe(p.pick(model, "export.model"), train_params(None, seed), p.get("dataset.calibration")) if leave_subject_out else None
+    recipe = Recipe(p.pick(model, "export.model"), train_params(None, seed), p.get("dataset.calibration"), shots) if leave_subject_out else None
     ws = workspace()
     checked = plan(ws, StreamRun(tuple(recordings or ()), bundle, setup, recipe, timelines))
     with progress(transient=True) as bar, keeping(ws.root, "eval-stream", stream_outputs(ws.artifacts / "reports", leave_subject_out)) as kept:

@@ -91,10 +91,10 @@ def test_a_held_out_bundle_never_saw_the_subject(stream_ws, tmp_path: Path) -> N
     recipe = Recipe("mlp", TrainParams(seed=0), "experts")
     experts = load_calibration(ws.artifacts / "calibration" / "experts.json")
     assert {rec.subject for rec in calibration_recordings(ws, experts)} == {"A", "B"}
-    without_c = load(bundle_without(ws, "C", recipe, tmp_path / "C")).manifest
+    without_c = load(bundle_without(ws, "C", recipe, tmp_path / "C").path).manifest
     assert without_c["training"]["subjects"] == ["A", "B"]
     assert without_c["segmentation"]["thresholds"] == dict(zip(experts.features, experts.thresholds))
-    without_a = load(bundle_without(ws, "A", recipe, tmp_path / "A")).manifest
+    without_a = load(bundle_without(ws, "A", recipe, tmp_path / "A").path).manifest
     assert without_a["training"]["subjects"] == ["B", "C"]
     assert without_a["segmentation"]["calibration"] == "experts-without-A"
     assert without_a["segmentation"]["thresholds"] != without_c["segmentation"]["thresholds"]

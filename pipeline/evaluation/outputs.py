@@ -84,9 +84,10 @@ def stream_outputs(folder: Path, leave_subject_out: bool) -> list[Path]:
 
 
 def write_stream_reports(result: dict[str, Any], scored: list[Any], folder: Path, leave_subject_out: bool,
-                         timelines: bool = True) -> tuple[str, Path]:
+                         timelines: bool = True, shots: int = 0) -> tuple[str, Path]:
     """``stream[-loso].{md,json}``, ``stream-metrics[-loso].json`` and, with ``timelines``, one
-    PNG per recording in ``stream[-loso]/``; the Markdown report's text and path."""
+    PNG per recording in ``stream[-loso]/``; the Markdown report's text and path. ``shots``: the
+    held-out bundles were adapted with that many of each gesture (``result["shots"]`` names the recordings)."""
     from pipeline.evaluation import stream
     from pipeline.plots.stream import plot_timeline
 
@@ -95,6 +96,10 @@ def write_stream_reports(result: dict[str, Any], scored: list[Any], folder: Path
             else f"bundle {result['recordings'][0]['bundle']}" if result["recordings"] else "")
     notes = [f"{len(result['recordings'])} recordings replayed through the live recognizer in 40 ms batches; {mode}.",
              f"A hit is the right label emitted with its block within ±{result['tolerance_s']:g} s of the truth block."]
+    if shots:
+        used = "; ".join(f"{s} {', '.join(Path(p).name for p in paths)}" for s, paths in result["shots"].items())
+        notes.append(f"Each bundle's heads refit (weighted refit) with {shots} shots of each gesture of its subject from their "
+                     f"earliest recordings, not replayed: {used}.")
     text = stream.markdown(result["summary"], "Gestures from the stream", notes)
     md = write_atomic(md_path, lambda tmp: tmp.write_text(text))
     write_json(json_path, result)

@@ -13,7 +13,8 @@ mapping: what is scored is what a deploy would have done. The truth:
   event (:func:`~pipeline.evaluation.stream.score_order`).
 
 With leave-subject-out, each subject's recordings are replayed on a bundle made without
-that subject (:mod:`pipeline.evaluation.heldout`); every recording counts.
+that subject (:mod:`pipeline.evaluation.heldout`); every recording counts, but for those whose
+samples were the shots of a bundle adapted to its subject (``--shots``), which are not replayed.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -41,6 +42,8 @@ from pipeline.segmentation.features import motion_features
 from pipeline.segmentation.motion import OfflineMotion
 from pipeline.workspace import Workspace
 
+if TYPE_CHECKING:
+    from pipeline.evaluation.heldout import HeldOut
 
 
 @dataclass(frozen=True)
@@ -120,29 +123,49 @@ def score(rec: Recording, bundle: Bundle, setup: StreamSetup) -> Scored:
     return Scored(replayed, shown, truth, work, result, bundle.source)
 
 
+def check_left(recordings: list[Recording], subject: str, shots: tuple[Path, ...]) -> None:
+    """One line if every recording of ``subject`` given is among its ``shots`` (resolved paths)."""
+    if shots and all(r.path.resolve() in shots for r in recordings if r.subject == subject):
+        raise UserError(f"subject {subject}'s recordings given are all taken for the shots: none is left to replay "
+                        "(give more, or fewer --shots)")
+
+
+@dataclass(frozen=True)
+class Held:
+    """A subject's bundle and the recordings whose samples adapted it (its shots: not replayed)."""
+
+    bundle: Bundle
+    shots: tuple[Path, ...] = ()
+
+
 @contextmanager
-def held_out_bundles(make: Callable[[str, Path], Path]) -> Iterator[Callable[[str], Bundle]]:
+def held_out_bundles(make: Callable[[str, Path], HeldOut]) -> Iterator[Callable[[str], Held]]:
     """Bundles by held-out subject, each made once by ``make(subject, folder)`` in a temporary folder."""
-    made: dict[str, Bundle] = {}
+    made: dict[str, Held] = {}
     with tempfile.TemporaryDirectory(prefix="hri-loso-") as tmp:
-        def bundle_for(subject: str) -> Bundle:
+        def bundle_for(subject: str) -> Held:
             if subject not in made:
                 folder = Path(tmp) / subject
                 folder.mkdir()
-                made[subject] = load_bundle(make(subject, folder))
+                held = make(subject, folder)
+                made[subject] = Held(load_bundle(held.path), tuple(p.resolve() for p in held.shots))
             return made[subject]
 
         yield bundle_for
 
 
-def evaluate(recordings: list[Recording], bundle_for: Callable[[str], Bundle], setup: StreamSetup,
+def evaluate(recordings: list[Recording], bundle_for: Callable[[str], Held], setup: StreamSetup,
              on_progress: Callable[[str], None] | None = None) -> list[Scored]:
-    """Every recording replayed on its subject's bundle and scored, in the given order."""
+    """Every recording replayed on its subject's bundle and scored, in the given order, but for
+    the bundle's shots; a subject left with none to replay is an error."""
     out = []
     for rec in recordings:
         if on_progress:
             on_progress(f"{rec.subject} {rec.path.name}")
-        out.append(score(rec, bundle_for(rec.subject), setup))
+        held = bundle_for(rec.subject)
+        check_left(recordings, rec.subject, held.shots)
+        if rec.path.resolve() not in held.shots:
+            out.append(score(rec, held.bundle, setup))
     return out
 
 
@@ -153,9 +176,10 @@ def _score_json(score: stream.RecordingScore) -> dict[str, Any]:
             "latencies_s": [round(x, 4) for x in score.latencies_s]}
 
 
-def result(scored: list[Scored], setup: StreamSetup, mode: str) -> dict[str, Any]:
-    """The JSON-ready result: the summary by subject and pooled, and each recording's figures and
-    every gesture the recognizer emitted (``scored``: counted as an event)."""
+def result(scored: list[Scored], setup: StreamSetup, mode: str, shots: dict[str, list[str]] | None = None) -> dict[str, Any]:
+    """The JSON-ready result: the summary by subject and pooled, each recording's figures and
+    every gesture the recognizer emitted (``scored``: counted as an event), and with ``shots``
+    (subject: recordings) the recordings that adapted each subject's bundle instead of being replayed."""
     by_subject: dict[str, list[stream.RecordingScore]] = {}
     for s in scored:
         by_subject.setdefault(s.replayed.recording.subject, []).append(s.score)
@@ -176,7 +200,7 @@ def result(scored: list[Scored], setup: StreamSetup, mode: str) -> dict[str, Any
     gates = {k: (v if not isinstance(v, float) or math.isfinite(v) else str(v)) for k, v in vars(config).items()}
     return {"mode": mode, "tolerance_s": setup.tolerance_s, "order": list(setup.order),
             "gates": gates | {"immediate": list(config.immediate)}, "summary": stream.summarise(by_subject),
-            "recordings": recordings}
+            "recordings": recordings, **({"shots": shots} if shots is not None else {})}
 
 
 @dataclass(frozen=True)
@@ -224,6 +248,11 @@ def plan(ws: Workspace, o: StreamRun) -> StreamPlan:
     for rec in recs:
         has_steps(rec, setup)
     bundle = None
+    if o.recipe is not None and o.recipe.shots:
+        from pipeline.evaluation.heldout import planned_shots
+
+        for subject, shots in planned_shots(ws, list(dict.fromkeys(rec.subject for rec in recs)), o.recipe.shots).items():
+            check_left(list(recs), subject, tuple(p.resolve() for p in shots))
     if o.recipe is None:
         bundle = load_bundle(o.bundle or newest(ws.artifacts / "bundles"))
         bundle.verify()
@@ -236,12 +265,16 @@ def run(p: StreamPlan, on_progress: Callable[[str], None] | None = None) -> tupl
     from pipeline.evaluation.outputs import write_stream_reports
 
     recs, loso = list(p.recordings), p.run.recipe is not None
+    shots = None
     if not loso:
-        scored = evaluate(recs, lambda subject: p.bundle, p.setup, on_progress)
+        scored = evaluate(recs, lambda subject: Held(p.bundle), p.setup, on_progress)
     else:
         from pipeline.evaluation.heldout import bundle_without
 
         with held_out_bundles(lambda subject, folder: bundle_without(p.ws, subject, p.run.recipe, folder)) as bundle_for:
             scored = evaluate(recs, bundle_for, p.setup, on_progress)
-    return write_stream_reports(result(scored, p.setup, "leave-subject-out" if loso else "bundle"), scored,
-                                p.ws.artifacts / "reports", loso, p.run.timelines)
+            if p.run.recipe.shots:
+                shots = {s: [str(path) for path in bundle_for(s).shots] for s in dict.fromkeys(rec.subject for rec in recs)}
+    out = result(scored, p.setup, "leave-subject-out" if loso else "bundle", shots)
+    return write_stream_reports(out, scored, p.ws.artifacts / "reports", loso, p.run.timelines,
+                                p.run.recipe.shots if loso else 0)
