@@ -1,7 +1,7 @@
 """hri on two public datasets, through its own commands: EAAI inertial gestures and UC2017 static gestures.
 
 Usage: .venv/bin/python bench/real_data.py [--shared ../shared/datasets] [--out artifacts/real-data] [--seeds 0,1,2]
-       [--stream-only | --shots development|test]
+       [--stream-only [--stream-shots K] | --shots development|test]
 
 EAAI (20 subjects x 10 continuous recordings, gestures 1..9 in order, no labels): subjects 1-10
 are the development subjects, on which every design choice is made from now on; 11-20 are the
@@ -14,6 +14,8 @@ exported and verified as a bundle. UC2017 (24 static gestures, 8 users): ``hri d
 and leave-one-user-out with MLP, SVM and a random forest, once per seed. Accuracies are given as
 mean +- sd over the seeds with the worst subject; timings as the median and range over the runs.
 Every figure in ``artifacts/reports/real-data.{md,json}`` is measured in the run that writes it.
+``--stream-only --stream-shots K`` gives the stream figures with each held-out bundle refit on K
+shots of its subject (``hri eval stream --shots K``: from their earliest recordings, not replayed).
 ``--shots`` runs bench/shots.py instead (a new person from k = 0, 1, 3, 5 samples a class, on
 these two datasets and the workspace's simulated ones), on a full run's EAAI workspace.
 Never pass/fail.
@@ -153,22 +155,24 @@ STREAM_FIGURES = {"f1": "event F1", "precision": "precision", "recall": "recall"
 STREAM_VARIANTS = {"eq. 1 (paper)": ("--early-end", "0", "--merge", "0"), "hri (default)": ()}
 
 
-def stream_loso(ws: Path, seeds: list[int]) -> dict:
+def stream_loso(ws: Path, seeds: list[int], shots: int = 0) -> dict:
     """End to end, every recording counted: ``hri eval stream --leave-subject-out`` on the
     development subjects 6-10 and, apart, the test subjects 11-20 (so that each report's pooled
     figures are the scorer's own over that group), each replayed through the live recognizer on a
     bundle (CNN) made without that subject, once per seed of its training and per variant of the
-    DG end (the paper's eq. 1 and hri's default, in the same run)."""
+    DG end (the paper's eq. 1 and hri's default, in the same run). With ``shots`` K each bundle is
+    refit with K shots of its subject, whose recordings are then not replayed."""
     groups = {group: [p for s in members for p in sorted((ws / "recordings" / s).glob("*.mcap"))]
               for group, members in (("development", DEVELOPMENT[5:]), ("test", TEST))}
-    out: dict = {"recordings": sum(map(len, groups.values())), "seeds": seeds, "variants": {}}
+    out: dict = {"recordings": sum(map(len, groups.values())), "seeds": seeds, "shots": shots, "variants": {}}
+    adapt = ("--shots", str(shots)) if shots else ()
     for variant, options in STREAM_VARIANTS.items():
         out["variants"][variant] = {}
         for group, recordings in groups.items():
             figures = []
             for seed in seeds:
                 hri(ws, "eval", "stream", "--leave-subject-out", "--model", "cnn", "--seed", str(seed), "--gestures", "eaai",
-                    *options, "--no-timelines", *recordings)
+                    *options, *adapt, "--no-timelines", *recordings)
                 figures.append(stream_figures(json.loads((ws / "artifacts" / "reports" / "stream-loso.json").read_text())["summary"]))
             out["variants"][variant][group] = {key: _spread([f[key] for f in figures]) for key in figures[0]}
     return out
@@ -188,7 +192,10 @@ def stream_markdown(stream: dict) -> list[str]:
               "subjects 6–20 replayed through the live recognizer (deploy's 40 ms batches) on a calibration and CNN "
               "bundle made without its subject; the emitted labels aligned with G1..G9 by edit distance; none dropped "
               f"for being cut wrong. Mean ± sd over training seeds {stream['seeds']}; latency from the end of the "
-              "motion the offline segmentation finds, over the group's events and at the worst subject."), "",
+              "motion the offline segmentation finds, over the group's events and at the worst subject.")
+             + (f" With `--shots {stream['shots']}`: each bundle's heads refit (weighted refit) with the first "
+                f"{stream['shots']} of each gesture from its subject's earliest recordings, which are not replayed."
+                if stream.get("shots") else ""), "",
              "| figure | " + " | ".join(f"{v}: subjects 6–10 | **{v}: 11–20**" for v in stream["variants"]) + " |",
              "|---" * (1 + 2 * len(stream["variants"])) + "|"]
     cells = lambda key, fmt: [c for g in stream["variants"].values() for c in (fmt(g["development"][key]), f"**{fmt(g['test'][key])}**")]  # noqa: E731
@@ -286,6 +293,8 @@ def main() -> None:
     parser.add_argument("--seeds", default="0,1,2", help="seeds of every trained model, comma-separated (at least 3 for a spread)")
     parser.add_argument("--stream-only", action="store_true", help="Only the stream figures, on the EAAI workspace a "
                         "full run left in --out (written to artifacts/reports/real-data-stream.{md,json})")
+    parser.add_argument("--stream-shots", type=int, default=0, metavar="K", help="With --stream-only: each held-out bundle "
+                        "refit with K shots of its subject (written to artifacts/reports/real-data-stream-shotsK.{md,json})")
     parser.add_argument("--shots", choices=("development", "test"), help="Only the k-shot leave-subject-out tables of "
                         "bench/shots.py on that split's subjects (written to artifacts/reports/shots-SPLIT.{md,json})")
     args = parser.parse_args()
@@ -300,12 +309,14 @@ def main() -> None:
         if not (args.out / "eaai" / "artifacts" / "datasets" / "dg.parquet").is_file():
             sys.exit(f"no EAAI workspace in {args.out / 'eaai'}: run the whole benchmark once first")
         start = time.perf_counter()
-        stream = stream_loso(args.out / "eaai", seeds)
-        text = "\n".join(["# EAAI: gestures from the stream", "",
-                          f"Measured by `.venv/bin/python bench/real_data.py --stream-only` in {(time.perf_counter() - start) / 60:.1f} min.",
+        stream = stream_loso(args.out / "eaai", seeds, args.stream_shots)
+        k = args.stream_shots
+        name, flag = (f"real-data-stream-shots{k}", f" --stream-shots {k}") if k else ("real-data-stream", "")
+        text = "\n".join([f"# EAAI: gestures from the stream{f', {k} shots' if k else ''}", "",
+                          f"Measured by `.venv/bin/python bench/real_data.py --stream-only{flag}` in {(time.perf_counter() - start) / 60:.1f} min.",
                           "", *stream_markdown(stream), ""])
-        write_atomic(reports / "real-data-stream.md", lambda tmp: tmp.write_text(text))
-        write_json(reports / "real-data-stream.json", stream)
+        write_atomic(reports / f"{name}.md", lambda tmp: tmp.write_text(text))
+        write_json(reports / f"{name}.json", stream)
         print(text)
         return
     for folder in ("eaai-inertial-gestures", "uc2017-static"):
