@@ -37,15 +37,20 @@ def shots_ws(deploy_workspace: Path, tmp_path_factory) -> tuple[Path, list[Path]
     return ws, [first, second, third]
 
 
+def load_experts(ws: Path):
+    from pipeline.segmentation.store import load_calibration
+
+    return load_calibration(ws / "artifacts" / "calibration" / "experts.json")
+
+
 def _shots(ws: Path, k: int):
+    """C's ``k`` shots from the workspace's datasets, as a bundle without C (the experts' calibration kept) takes them."""
     from pipeline.artifacts import workspace_datasets
     from pipeline.evaluation.heldout import earliest_shots
-    from pipeline.segmentation.store import load_calibration
     from pipeline.workspace import Workspace
 
     w = Workspace.resolve(ws)
-    return w, earliest_shots(w, workspace_datasets(w), load_calibration(ws / "artifacts" / "calibration" / "experts.json"),
-                             False, "C", k)
+    return w, earliest_shots(w, workspace_datasets(w), load_experts(ws), False, "C", k)
 
 
 def test_the_shots_are_the_first_of_each_gesture_from_the_earliest_recordings(shots_ws) -> None:
@@ -117,3 +122,21 @@ def test_shots_go_with_leave_subject_out(shots_ws) -> None:
     ws, recs = shots_ws
     code, _, err = invoke_hri("eval", "stream", "--shots", "1", recs[2], cwd=ws)
     assert code == 1 and "--leave-subject-out" in err and err.count("\n") == 1
+
+
+def test_shots_are_cut_again_with_the_thresholds_the_others_were_rebuilt_with(shots_ws) -> None:
+    """When the held-out bundle's calibration was fitted again without the subject, their shots are
+    cut with it too, not taken from the workspace's datasets."""
+    from dataclasses import replace
+
+    from pipeline.artifacts import workspace_datasets
+    from pipeline.evaluation.heldout import earliest_shots
+
+    ws, (first, _, _) = shots_ws
+    w, kept = _shots(ws, 2)
+    cal = load_experts(ws)
+    stricter = replace(cal, thresholds=tuple(1.6 * t for t in cal.thresholds))
+    again = earliest_shots(w, workspace_datasets(w), stricter, True, "C", 2)
+    assert again.recordings == kept.recordings == (first,)
+    assert again.samples["sg"][0].shape == kept.samples["sg"][0].shape
+    assert not np.allclose(again.samples["sg"][0], kept.samples["sg"][0])
