@@ -23,7 +23,7 @@ def adapt_cmd(
     version: str | None = typer.Option(None, "--version", help="The new bundle's version X.Y.Z (default: the newest bundle's, bumped)."),
     sign: Path | None = typer.Option(None, "--sign", help="Sign the new bundle with this Ed25519 private key (PEM)."),
 ) -> None:
-    """Adapt a bundle to a new person: their own segmentation thresholds and heads refit with their gestures.
+    """Adapt a bundle to a new person: its heads refit with their gestures (and their own thresholds, if asked).
 
     First record the person: hri record --subject H --protocol adapt (5 min: calibration blocks,
     then 5 repetitions of each gesture). hri adapt then cuts their gestures with the base bundle's

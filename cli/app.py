@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import inspect
 import os
 import sys
 from pathlib import Path
@@ -61,6 +62,21 @@ app.command("export", short_help="Write a versioned ONNX bundle of the trained h
 app.add_typer(bundle.app, name="bundle", help="Inspect and verify bundles.")
 app.command("deploy", short_help="Run a bundle live: gestures -> PRTM -> robot, speech, screen.")(deploy.deploy_cmd)
 app.add_typer(plot.app, name="plot", help="Plots a person can look at: recordings, segments, gestures.")
+
+
+def _reflow(typer_app: typer.Typer) -> None:
+    """Every command's docstring with each paragraph on one line, so that --help wraps it to the
+    terminal (typer keeps a docstring's line breaks); ``Example:`` lines stay lines."""
+    callbacks = [c.callback for c in typer_app.registered_commands]
+    for group in typer_app.registered_groups:
+        _reflow(group.typer_instance)
+        callbacks.append(getattr(group.typer_instance.registered_callback, "callback", None))
+    for fn in filter(None, callbacks):
+        paragraphs = inspect.cleandoc(fn.__doc__ or "").split("\n\n")
+        fn.__doc__ = "\n\n".join(p if p.startswith("Example:") else " ".join(p.split()) for p in paragraphs)
+
+
+_reflow(app)
 
 
 def main() -> None:

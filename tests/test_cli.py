@@ -144,3 +144,21 @@ def test_import_without_out_writes_into_the_workspace(tmp_path: Path, how: str) 
     assert written.is_file() and list(tmp_path.glob("*.mcap")) == [] and not (tmp_path / "recordings").exists()
     code, out, err = run_hri("recordings", "ls", cwd=tmp_path, env={"HRI_WORKSPACE": str(ws)})
     assert code == 0 and _listed(out) == [f"recordings/S07/{written.name}"] and "import" in out
+
+
+def test_every_commands_help_is_paragraphs_for_the_terminal_to_wrap():
+    """Docstrings are wrapped at 100 columns in the source; --help gets each paragraph on one line
+    (typer keeps line breaks, which broke each line again at the terminal's width)."""
+    from cli.app import app
+
+    def callbacks(typer_app):
+        yield from (c.callback for c in typer_app.registered_commands)
+        for group in typer_app.registered_groups:
+            yield from callbacks(group.typer_instance)
+
+    docs = [fn.__doc__ for fn in callbacks(app)]
+    assert len(docs) > 20 and all(docs)
+    for doc in docs:
+        for paragraph in doc.split("\n\n"):
+            lines = paragraph.splitlines()
+            assert len(lines) == 1 or all(line.startswith("Example:") for line in lines), paragraph
