@@ -18,21 +18,15 @@ import numpy as np
 from pipeline.datasets import Dataset
 from pipeline.errors import UserError
 from pipeline.evaluation.classification import paper_sessions
-from pipeline.training import STORABLE, TrainParams, fit_head, labels, make_model, select
+from pipeline.training import STORABLE, TrainParams, fit_head, labels, select, takes
 
 Progress = Callable[[str, int], None]
 
 
-def candidates(kind: str, params: TrainParams = TrainParams()) -> tuple[str, ...]:
-    """The methods of :data:`~pipeline.training.STORABLE` that ``kind`` takes, in that order: those
-    :func:`~pipeline.training.make_model` does not refuse for it (cnn is for DG series)."""
-    def takes(method: str) -> bool:
-        try:
-            make_model(kind, method, params)
-        except UserError:
-            return False
-        return True
-    return tuple(m for m in STORABLE if takes(m))
+def candidates(kind: str) -> tuple[str, ...]:
+    """The methods of :data:`~pipeline.training.STORABLE` that ``kind`` takes
+    (:func:`~pipeline.training.takes`: cnn and rocket are for DG series), in that order."""
+    return tuple(m for m in STORABLE if takes(kind, m))
 
 
 def _paper(ds: Dataset) -> Dataset:
@@ -70,7 +64,7 @@ class HeadChoice:
         return out
 
     def methods(self, kind: str) -> tuple[str, ...]:
-        return tuple(self.candidates) if self.candidates is not None else candidates(kind, self.params)
+        return tuple(self.candidates) if self.candidates is not None else candidates(kind)
 
     def fit(self, ds: Dataset, subjects: Sequence[str], on_progress: Progress | None = None) -> HeadChoice:
         """Score every candidate on ``ds`` (one kind) by leave-one-out over ``subjects``;

@@ -48,6 +48,11 @@ class TrainParams:
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in record.items()})
 
 
+def takes(kind: str, method: str) -> bool:
+    """Whether a ``kind`` dataset can have a ``method`` head: the DG-only methods classify series."""
+    return kind == "dg" or method not in DG_ONLY
+
+
 def make_model(kind: str, method: str, params: TrainParams, channels: int = 12) -> Any:
     """An unfitted model; ``channels`` is the values per DG frame (the series baselines read them back)."""
     if method == "mlp":
@@ -59,7 +64,7 @@ def make_model(kind: str, method: str, params: TrainParams, channels: int = 12) 
         from pipeline.models.svm import GestureSVM
 
         return GestureSVM(seed=params.seed)
-    if method in DG_ONLY and kind != "dg":
+    if not takes(kind, method):
         raise UserError(f"{method} heads classify DG series; use mlp or svm for SGs")
     if method == "cnn":
         from pipeline.models.cnn import GestureCNN

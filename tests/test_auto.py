@@ -100,7 +100,7 @@ def test_one_training_subject_is_refused():
 
 
 def test_candidates_are_the_storable_methods_the_kind_takes(monkeypatch):
-    assert candidates("sg") == ("mlp", "svm", "rf")  # make_model refuses cnn for SGs
+    assert candidates("sg") == ("mlp", "svm", "rf")  # cnn and rocket are for DGs
     assert candidates("dg") == ("mlp", "svm", "cnn", "rf", "rocket")
     monkeypatch.setattr(selection, "STORABLE", selection.STORABLE + ("minirocket",))  # a method stored later is a candidate
     assert candidates("dg")[-1] == "minirocket"

@@ -192,3 +192,12 @@ def test_the_runtime_runs_a_bundle_without_the_training_stack(bundle_path):
     proc = subprocess.run([sys.executable, "-c", code, str(bundle_path)], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("['DG")
+
+
+def test_every_head_hri_stores_is_a_method_a_bundle_may_hold():
+    """The bundle schema (light: the runtime reads it) lists its methods apart from pipeline.training."""
+    from pipeline.bundle.schema import METHODS
+    from pipeline.models.store import ONNX, TORCH
+    from pipeline.training import STORABLE
+
+    assert set(METHODS) == set(STORABLE) == set(TORCH + ONNX)

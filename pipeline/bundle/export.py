@@ -25,7 +25,7 @@ from pipeline.bundle import manifest as mf
 from pipeline.errors import UserError
 from pipeline.evaluation import bundled
 from pipeline.evaluation.bundled import Samples
-from pipeline.models.store import ONNX
+from pipeline.models.store import ONNX, TORCH
 from pipeline.training import Head
 
 #: The ai.onnx opset of every head graph (skl2onnx produces it; the torch heads are written in it).
@@ -82,11 +82,11 @@ def _onnx_graph(head: Head) -> onnx.ModelProto:
 
 def head_graph(head: Head) -> onnx.ModelProto:
     """One head as ONNX: float32 ``features`` (n, d) -> float32 ``probabilities`` (n, k)."""
-    if head.method in ("mlp", "cnn"):
+    if head.method in TORCH:
         return _torch_graph(head)
     if head.method in ONNX:
         return _onnx_graph(head)
-    raise UserError(f"{head.method} heads cannot go into a bundle (only mlp, svm, cnn, rf and rocket)")
+    raise UserError(f"{head.method} heads cannot go into a bundle (only {', '.join(TORCH + ONNX)})")
 
 
 def combine(graphs: Mapping[str, onnx.ModelProto]) -> onnx.ModelProto:
@@ -252,7 +252,7 @@ def head_methods(record: Mapping[str, Any], heads: Mapping[tuple[str, str], Head
     choice = record.get("choice", {}) if model == "auto" else {kind: {"winner": model} for kind in kinds}
     if any(kind not in choice for kind in kinds):
         raise UserError(f"--model auto ships the heads hri train --model auto chose, and the trained models hold no choice for "
-                        f"{', '.join(k.upper() for k in kinds if k not in choice)}: run hri train --model auto, or export --model mlp, svm, cnn or rf")
+                        f"{', '.join(k.upper() for k in kinds if k not in choice)}: run hri train --model auto, or export --model {' or '.join(STORABLE)}")
     methods = {kind: choice[kind]["winner"] for kind in kinds}
     missing = {m: [k.upper() for k in kinds if methods[k] == m and (k, m) not in heads] for m in dict.fromkeys(methods.values())}
     if any(missing.values()):

@@ -23,7 +23,7 @@ import numpy as np
 
 from pipeline.datasets import Dataset
 from pipeline.evaluation.metrics import cell, composed_accuracy, mcnemar
-from pipeline.training import BASELINES, DG_ONLY, METHODS, Head, TrainParams, fit_head, labels, of_parity, select
+from pipeline.training import BASELINES, METHODS, Head, TrainParams, fit_head, labels, of_parity, select, takes
 
 Composed = dict[str, tuple[np.ndarray, np.ndarray, list[tuple[str, str]], np.ndarray]]  # subject -> (dg_x, sg_x, pairs, repetitions)
 
@@ -31,7 +31,7 @@ Composed = dict[str, tuple[np.ndarray, np.ndarray, list[tuple[str, str]], np.nda
 def _methods(kind: str, methods: Sequence[str], baselines: bool) -> tuple[str, ...]:
     """The heads the kind takes (the DG-only ones for DGs alone: ``--methods mlp,cnn`` on SG and DG
     datasets), then the baselines not among them (rf is both)."""
-    heads = tuple(m for m in methods if kind == "dg" or m not in DG_ONLY)
+    heads = tuple(m for m in methods if takes(kind, m))
     return tuple(dict.fromkeys(heads + (BASELINES[kind] if baselines else ())))
 
 
