@@ -25,6 +25,7 @@ from pipeline.bundle import manifest as mf
 from pipeline.errors import UserError
 from pipeline.evaluation import bundled
 from pipeline.evaluation.bundled import Samples
+from pipeline.models.onnxgraph import only_probabilities
 from pipeline.models.store import ONNX, TORCH
 from pipeline.training import Head
 
@@ -74,9 +75,7 @@ def _onnx_graph(head: Head) -> onnx.ModelProto:
     if double:
         graph.node.insert(0, helper.make_node("Cast", ["features"], ["inputs"], to=TensorProto.DOUBLE, name="inputs"))
         given.type.tensor_type.elem_type = TensorProto.FLOAT
-    keep = [o for o in graph.output if o.name == "probabilities"]
-    del graph.output[:]
-    graph.output.extend(keep)
+    only_probabilities(graph)
     return model
 
 

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 import onnx
-from onnx import TensorProto, helper
+from onnx import TensorProto
 from torch import nn
 
 from pipeline.errors import UserError
@@ -93,16 +93,7 @@ def probabilities_graph(network: nn.Module, scale: np.ndarray, shift: np.ndarray
     ``network`` and a softmax, all in float64 as the head computes them."""
     g = Graph()
     x = g.op("Add", g.op("Mul", g.op("Cast", "features", to=TensorProto.DOUBLE), g.const(scale)), g.const(shift))
-    logits = emit(network, g, x)
-    g.nodes.append(helper.make_node("Cast", [g.op("Softmax", logits, axis=1)], ["probabilities"],
-                                    to=TensorProto.FLOAT, name="probabilities"))
-    n_out = _outputs(network)
-    graph = helper.make_graph(g.nodes, "head", [helper.make_tensor_value_info("features", TensorProto.FLOAT, ["n", len(scale)])],
-                              [helper.make_tensor_value_info("probabilities", TensorProto.FLOAT, ["n", n_out])],
-                              g.initializers)
-    model = helper.make_model_gen_version(graph, opset_imports=[helper.make_opsetid("", opset)])
-    onnx.checker.check_model(model, full_check=True)
-    return model
+    return g.softmax_model(emit(network, g, x), "head", TensorProto.FLOAT, len(scale), _outputs(network), opset)
 
 
 def _outputs(network: nn.Module) -> int:

@@ -77,7 +77,7 @@ class RandomForest(ArgmaxClassifier):
         from skl2onnx import to_onnx
         from skl2onnx.common.data_types import FloatTensorType
 
-        from pipeline.models.onnxgraph import Graph
+        from pipeline.models.onnxgraph import Graph, only_probabilities
 
         forest = self._fitted("forest_")
         n_in = forest.n_features_in_
@@ -92,9 +92,7 @@ class RandomForest(ArgmaxClassifier):
         graph.node.extend(nodes)
         graph.initializer.extend(g.initializers)
         graph.input.append(helper.make_tensor_value_info("features", TensorProto.DOUBLE, ["n", self.n_features_in_]))
-        keep = [o for o in graph.output if o.name == "probabilities"]
-        del graph.output[:]
-        graph.output.extend(keep)
+        only_probabilities(graph)
         onnx.checker.check_model(model, full_check=True)
         data = model.SerializeToString()
         self.onnx_max_diff_ = check_conversion(self, data, self.training_samples_, tolerance, "random forest", "training samples")

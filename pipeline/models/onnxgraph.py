@@ -1,5 +1,6 @@
 """An ONNX graph under construction, node by node: the torch heads' networks
-(:mod:`pipeline.bundle.networks`) and the forest's window statistics (:mod:`pipeline.models.forest`)."""
+(:mod:`pipeline.bundle.networks`), the forest's window statistics (:mod:`pipeline.models.forest`)
+and MiniRocket (:mod:`pipeline.models.rocket`); and the one output every head graph ends in."""
 
 from __future__ import annotations
 
@@ -7,7 +8,10 @@ from typing import Any
 
 import numpy as np
 import onnx
-from onnx import helper, numpy_helper
+from onnx import TensorProto, helper, numpy_helper
+
+#: The output of every head graph: class probabilities (n, k), float32.
+PROBABILITIES = "probabilities"
 
 
 class Graph:
@@ -36,3 +40,22 @@ class Graph:
         names = [out] + [f"{out}_{i}" for i in range(1, outputs)]
         self.nodes.append(helper.make_node(op_type, list(inputs), names, name=out, **attrs))
         return out
+
+    def softmax_model(self, scores: str, name: str, input_type: int, n_in: int, n_out: int, opset: int) -> onnx.ModelProto:
+        """The graph as a checked model from ``features`` (n, ``n_in``) of ``input_type`` to float32
+        ``probabilities`` (n, ``n_out``): the softmax of the float64 ``scores``."""
+        self.nodes.append(helper.make_node("Cast", [self.op("Softmax", scores, axis=1)], [PROBABILITIES],
+                                           to=TensorProto.FLOAT, name=PROBABILITIES))
+        graph = helper.make_graph(self.nodes, name, [helper.make_tensor_value_info("features", input_type, ["n", n_in])],
+                                  [helper.make_tensor_value_info(PROBABILITIES, TensorProto.FLOAT, ["n", n_out])], self.initializers)
+        model = helper.make_model_gen_version(graph, opset_imports=[helper.make_opsetid("", opset)])
+        onnx.checker.check_model(model, full_check=True)
+        return model
+
+
+def only_probabilities(graph: onnx.GraphProto) -> None:
+    """Drop every output of ``graph`` but the probabilities (skl2onnx's label outputs: the decision
+    rule is the argmax of the probabilities, offline and live)."""
+    keep = [o for o in graph.output if o.name == PROBABILITIES]
+    del graph.output[:]
+    graph.output.extend(keep)

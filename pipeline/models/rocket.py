@@ -90,8 +90,7 @@ def classifier_graph(transform: Any, scale: np.ndarray, coef: np.ndarray, interc
     """The whole head as ONNX: float64 ``features`` (n, eta * channels) -> float32 ``probabilities`` (n, k),
     the softmax of the ridge decision values (``coef`` (k, F) or (1, F) for two classes, ``intercept``)
     on aeon's ``transform`` features divided by the scaler's ``scale``."""
-    import onnx
-    from onnx import TensorProto, helper
+    from onnx import TensorProto
 
     from pipeline.models.onnxgraph import Graph
 
@@ -101,9 +100,4 @@ def classifier_graph(transform: Any, scale: np.ndarray, coef: np.ndarray, interc
     if len(coef) == 1:  # two classes: one signed score s for the second, scores (-s, s) / 2
         coef, intercept = np.vstack([-coef, coef]) / 2, np.array([-intercept[0], intercept[0]]) / 2
     scores = g.op("Add", g.op("MatMul", g.op("Div", features, g.const(scale)), g.const(coef.T)), g.const(intercept))
-    g.nodes.append(helper.make_node("Cast", [g.op("Softmax", scores, axis=1)], ["probabilities"], to=TensorProto.FLOAT, name="probabilities"))
-    graph = helper.make_graph(g.nodes, "minirocket", [helper.make_tensor_value_info("features", TensorProto.DOUBLE, ["n", eta * channels])],
-                              [helper.make_tensor_value_info("probabilities", TensorProto.FLOAT, ["n", len(coef)])], g.initializers)
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", opset)])
-    onnx.checker.check_model(model, full_check=True)
-    return model.SerializeToString()
+    return g.softmax_model(scores, "minirocket", TensorProto.DOUBLE, eta * channels, len(coef), opset).SerializeToString()
