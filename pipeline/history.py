@@ -23,6 +23,7 @@ removes a stage's outputs before running it, just finds nothing to keep.
 
 from __future__ import annotations
 
+import filecmp
 import os
 import shutil
 import time
@@ -79,7 +80,7 @@ class Kept:
                     continue
                 f.unlink()
                 self.moved.append(rel)
-            elif f.is_file() and _same_bytes(f, backup):
+            elif f.is_file() and filecmp.cmp(f, backup, shallow=False):
                 backup.unlink()
                 continue
             else:
@@ -106,18 +107,6 @@ class Kept:
             parts.append(f"moved {_names(self.moved, set())} aside, not made by this run")
         return (f"{' and '.join(parts)} ({verb} {when}{' ' + about if about else ''}); "
                 f"the previous run is in {self.folder.relative_to(self.root)}/")
-
-
-def _same_bytes(a: Path, b: Path) -> bool:
-    if a.stat().st_size != b.stat().st_size:
-        return False
-    with open(a, "rb") as fa, open(b, "rb") as fb:
-        while True:
-            block = fa.read(1 << 20)
-            if block != fb.read(1 << 20):
-                return False
-            if not block:
-                return True
 
 
 def _names(paths: list[Path], folders: set[Path]) -> str:

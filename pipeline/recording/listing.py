@@ -28,9 +28,9 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, ChunkIndex, MetadataIndex, Statistics
 
 from pipeline.recording import EXTENT_METADATA, SESSION_METADATA
-from pipeline.recording.records import MAGIC, OP_CHANNEL, OP_CHUNK, OP_FOOTER, OP_MESSAGE, OP_METADATA, REC, decompress, map_, string
+from pipeline.recording.records import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_CHUNK_INDEX, OP_FOOTER, OP_MESSAGE, OP_METADATA,
+                                        OP_METADATA_INDEX, OP_STATISTICS, REC, decompress, map_, string)
 
-OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA_INDEX = 0x08, 0x0B, 0x0D
 FOOTER = struct.Struct("<BQQQI")  # opcode 2, length 20, summary start, summary offset start, crc
 MESSAGE = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
 _KINDS = {OP_CHANNEL: Channel, OP_STATISTICS: Statistics, OP_METADATA_INDEX: MetadataIndex}

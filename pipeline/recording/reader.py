@@ -21,7 +21,7 @@ from pipeline.frames import Annotation, ImuBatch, UwbBatch
 from pipeline.layout import Layout
 from pipeline.recording import schemas as S
 from pipeline.recording.scan import MESSAGE_HEADER, Scan, scan, strided
-from pipeline.recording.writer import SESSION_METADATA
+from pipeline.recording import SESSION_METADATA
 
 
 @dataclass(frozen=True)

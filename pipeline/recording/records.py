@@ -15,6 +15,8 @@ import zstandard
 MAGIC = b"\x89MCAP0\r\n"
 OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 2, 3, 4, 5, 6, 7
 OP_METADATA, OP_DATA_END = 0x0C, 0x0F
+#: The summary section's records (after DataEnd).
+OP_CHUNK_INDEX, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA_INDEX, OP_SUMMARY_OFFSET = 0x08, 0x0A, 0x0B, 0x0D, 0x0E
 REC = struct.Struct("<BQ")
 #: What a chunk may declare as its uncompressed size, checked before anything is decompressed,
 #: so a small file cannot make the reader allocate or inflate gigabytes (a 132 KB zstd chunk

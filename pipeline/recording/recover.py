@@ -14,7 +14,8 @@ from pipeline.errors import UserError
 from pipeline.fileio import write_new
 from pipeline.recording.reader import restore_channels
 from pipeline.recording.scan import scan
-from pipeline.recording.writer import EXTENT_METADATA, INDEXES, SESSION_METADATA
+from pipeline.recording import EXTENT_METADATA, SESSION_METADATA
+from pipeline.recording.writer import INDEXES
 
 
 @dataclass(frozen=True)

@@ -21,12 +21,13 @@ import numpy as np
 import zstandard
 
 from pipeline.errors import UserError
-from pipeline.recording.records import (MAGIC, OP_CHANNEL, OP_CHUNK, OP_DATA_END, OP_FOOTER, OP_MESSAGE, OP_MESSAGE_INDEX,
-                                        OP_METADATA, OP_SCHEMA, REC, decompress, map_, string)
+from pipeline.recording.records import (MAGIC, OP_ATTACHMENT_INDEX, OP_CHANNEL, OP_CHUNK, OP_CHUNK_INDEX, OP_DATA_END,
+                                        OP_FOOTER, OP_MESSAGE, OP_MESSAGE_INDEX, OP_METADATA, OP_METADATA_INDEX, OP_SCHEMA,
+                                        OP_STATISTICS, OP_SUMMARY_OFFSET, REC, decompress, map_, string)
 
 #: Footer, ChunkIndex, AttachmentIndex, Statistics, MetadataIndex, SummaryOffset: records that
 #: MCAP puts only after DataEnd, so one before it is damage, not a record to skip.
-SUMMARY_ONLY = frozenset((OP_FOOTER, 0x08, 0x0A, 0x0B, 0x0D, 0x0E))
+SUMMARY_ONLY = frozenset((OP_FOOTER, OP_CHUNK_INDEX, OP_ATTACHMENT_INDEX, OP_STATISTICS, OP_METADATA_INDEX, OP_SUMMARY_OFFSET))
 MESSAGE_HEADER = 31  # opcode 1, length 8, channel 2, sequence 4, log_time 8, publish_time 8
 _HEADER = np.dtype({"names": ["length", "channel", "sequence", "log_time", "publish_time"],
                     "formats": ["<u8", "<u2", "<u4", "<u8", "<u8"], "offsets": [1, 9, 11, 15, 23], "itemsize": MESSAGE_HEADER})
