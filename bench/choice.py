@@ -15,9 +15,8 @@ dataset it also runs ``hri export`` and ``hri eval --bundle`` on TEST once: the 
 Datasets (copied from ``--source`` into a temporary folder; the DEV subjects are those every earlier
 design choice was made on, TEST is held out): sim (the demo workspace; DEV A,B, TEST C-G), eaai
 (artifacts/real-data/eaai, DG only; DEV S01-S10, TEST S11-S20), uc2017 (artifacts/real-data/uc2017,
-SG only; DEV U1-U4, TEST U5-U8). ``hri eval`` refuses DG-only heads (cnn, rocket) on a workspace
-that also holds SGs, so each kind is evaluated in a view of the workspace holding that kind's
-dataset only (hard links). Writes ``choice.{md,json}`` under ``--out``. Never pass/fail.
+SG only; DEV U1-U4, TEST U5-U8). One ``hri eval`` per seed scores every kind (the DG-only heads,
+cnn and rocket, on the DG dataset alone). Writes ``choice.{md,json}`` under ``--out``. Never pass/fail.
 """
 
 from __future__ import annotations
@@ -78,18 +77,6 @@ def copy_workspace(spec: Spec, source: Path, dest: Path) -> Path:
     return dest
 
 
-def kind_view(ws: Path, kind: str, kinds: list[str]) -> Path:
-    """``ws`` itself if it holds one kind, else a sibling workspace holding only ``kind``'s dataset."""
-    if len(kinds) == 1:
-        return ws
-    view = ws.with_name(f"{ws.name}-{kind}")
-    (view / "artifacts" / "datasets").mkdir(parents=True)
-    (view / "artifacts" / "datasets" / f"{kind}.parquet").hardlink_to(ws / "artifacts" / "datasets" / f"{kind}.parquet")
-    if (ws / "params.yaml").exists():
-        shutil.copy2(ws / "params.yaml", view / "params.yaml")
-    return view
-
-
 def newest(folder: Path, pattern: str) -> Path:
     """The file of ``folder`` matching ``pattern`` written last."""
     return max(folder.glob(pattern), key=lambda p: p.stat().st_mtime)
@@ -140,19 +127,21 @@ def run_dataset(spec: Spec, source: Path, work: Path, seeds: list[int]) -> dict:
     walls = {"train_auto_s": time.perf_counter() - t}
     kinds = sorted(choice, key=lambda k: (k != "sg", k))
     out = {"dev": list(spec.dev), "test": list(spec.test), "seeds": seeds, "kinds": {}}
+    methods = {kind: candidates(kind) for kind in kinds}
+    every = dict.fromkeys(m for kind in kinds for m in methods[kind])
+    by_kind: dict[str, list[dict[str, float]]] = {kind: [] for kind in kinds}
+    t = time.perf_counter()
+    for seed in seeds:
+        hri(ws, "eval", "--train", dev, "--subjects", test, "--baselines", "--methods", ",".join(every), "--seed", str(seed))
+        cells = json.loads((ws / "artifacts" / "reports" / "eval.json").read_text())["cells"]
+        for kind in kinds:
+            by_kind[kind].append({m: pooled(c) for m, c in cells[kind].items()})
+    walls["eval_s"] = time.perf_counter() - t
     for kind in kinds:
-        view, methods = kind_view(ws, kind, kinds), candidates(kind)
-        runs, t = [], time.perf_counter()
-        for seed in seeds:
-            hri(view, "eval", "--train", dev, "--subjects", test, "--baselines", "--methods", ",".join(methods),
-                "--seed", str(seed))
-            cells = json.loads((view / "artifacts" / "reports" / "eval.json").read_text())["cells"][kind]
-            runs.append({m: pooled(c) for m, c in cells.items()})
-        walls[f"eval_{kind}_s"] = time.perf_counter() - t
-        winner = choice[kind]["winner"]
+        runs, winner = by_kind[kind], choice[kind]["winner"]
         baselines = tuple(m for m in BASELINES[kind] if m in runs[0])
         out["kinds"][kind] = {
-            "winner": winner, "nested": choice[kind]["scores"], "methods": list(methods),
+            "winner": winner, "nested": choice[kind]["scores"], "methods": list(methods[kind]),
             "test": {m: _spread([r[m] for r in runs]) for m in runs[0]},
             "winner_test": _spread([r[winner] for r in runs]),
             "best": compare(runs, winner, tuple(runs[0])),

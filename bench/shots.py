@@ -76,10 +76,9 @@ def measure(files: dict[str, tuple[Path, str]], split: str, seeds: list[int]) ->
         eta = ds.meta.get("eta", 42)
         for method in METHODS[name]:
             print(f"{name} {method} on {', '.join(SPLITS[split][group])}", flush=True)
-            t = time.perf_counter()
             result = k_shot_loso(ds, method, {a: (lambda p, make=make: make(p, eta)) for a, make in ADAPTATIONS.items()},
                                  SPLITS[split][group], KS, seeds)
-            out[f"{name} {method}"] = {"dataset": name, "command": command, "seconds": time.perf_counter() - t, **result}
+            out[f"{name} {method}"] = {"dataset": name, "command": command, **result}  # result's seconds: each fit and refit
     return out
 
 

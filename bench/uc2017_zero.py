@@ -31,6 +31,7 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench.real_data import _spread
 from pipeline.datasets import Dataset
 from pipeline.features.pergroup import rank_by_group
 from pipeline.features.scaling import RangeScaler
@@ -195,10 +196,6 @@ def louo(data: Data, variant: Variant, users: list[str], seed: int) -> dict[str,
         cells[user] = {"right": int(right.sum()), "n": int(right.size)}
     return cells
 
-
-def _spread(values: list[float]) -> dict[str, Any]:
-    v = np.asarray(values, float)
-    return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else 0.0, "runs": v.tolist()}
 
 
 def pooled(cells: dict[str, dict[str, int]], users: list[str]) -> float:
