@@ -25,11 +25,16 @@ def dataset_path(ws: Workspace, kind: str) -> Path:
     return ws.artifacts / "datasets" / f"{kind}.parquet"
 
 
-def workspace_datasets(ws: Workspace) -> dict[str, datasets.Dataset]:
-    """The workspace's datasets by kind: sg and dg, or the one there is (imported or order-labelled data).
-    A dataset without samples (an older build wrote those) counts as none."""
+def find_datasets(ws: Workspace) -> dict[str, datasets.Dataset]:
+    """The workspace's datasets by kind: sg and dg, the one there is (imported or order-labelled data),
+    or none. A dataset without samples (an older build wrote those) counts as none."""
     loaded = {kind: datasets.load(dataset_path(ws, kind)) for kind in KINDS if dataset_path(ws, kind).is_file()}
-    found = {kind: ds for kind, ds in loaded.items() if len(ds.x)}
+    return {kind: ds for kind, ds in loaded.items() if len(ds.x)}
+
+
+def workspace_datasets(ws: Workspace) -> dict[str, datasets.Dataset]:
+    """:func:`find_datasets`, refusing a workspace that has none."""
+    found = find_datasets(ws)
     if not found:
         raise UserError(f"no datasets in {ws.artifacts / 'datasets'} (run hri dataset build or hri dataset import)")
     return found

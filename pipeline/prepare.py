@@ -13,18 +13,17 @@ from functools import partial
 from pathlib import Path
 
 from pipeline import datasets
-from pipeline.artifacts import KINDS, build_calibrations, dataset_path
+from pipeline.artifacts import KINDS, build_calibrations, dataset_path, find_datasets
 from pipeline.errors import UserError
 from pipeline.features.spec import FeatureSpec, layout_spec
 from pipeline.params import Params
 from pipeline.recording.reader import Recording, read_recording
 from pipeline.recording.select import gesture_recordings, newest_with
-from pipeline.segmentation.session import Calibration, MotionParams, calibrate, calibrate_by_count
+from pipeline.segmentation.session import CALIBRATION_KINDS, Calibration, MotionParams, calibrate, calibrate_by_count
 from pipeline.history import keeping
 from pipeline.segmentation.store import calibration_outputs, calibration_path, save_calibration
 from pipeline.workspace import Workspace
 
-CALIBRATION_KINDS = {"calibration-static", "calibration-motion"}
 
 
 def motion_params(p: Params, w: int | None = None, k_s: float | None = None, population: int | None = None,
@@ -57,7 +56,7 @@ def make_calibration(ws: Workspace, subject: str, motion: MotionParams, owners: 
         if not recs:
             raise UserError(f"no recordings of {', '.join(owners)} under {ws.recordings}")
     else:
-        recs = [newest_with(ws, s, CALIBRATION_KINDS) for s in owners]
+        recs = [newest_with(ws, s, set(CALIBRATION_KINDS)) for s in owners]
     cal = calibrate(recs, subject, motion) if blocks is None else calibrate_by_count(recs, subject, blocks, motion, w_range)
     return cal, *keep_calibration(ws, cal, plot)
 
@@ -110,11 +109,11 @@ def plan_datasets(ws: Workspace, p: Params, options: DatasetOptions = DatasetOpt
     subjects = ws.subjects() if options.subjects is None else list(options.subjects)
     if not subjects:
         raise UserError(f"no recordings under {ws.recordings} (make one with: hri record --subject ID, or hri recordings import)")
+    calibrations = build_calibrations(ws, segmentation, options.calibration, options.shared or p.get("dataset.calibration"),
+                                      p.get("subjects.experts"))  # before the recordings are read: a missing file is cheap to find
     recs = gesture_recordings(ws, subjects, steps=segmentation != "order")
     explicit = [kind for kind, given in (("sg", options.sg), ("dg", options.dg)) if given is not None]
     none = p.get("dataset.none") and segmentation == "motion" if options.none is None else options.none
-    calibrations = build_calibrations(ws, segmentation, options.calibration, options.shared or p.get("dataset.calibration"),
-                                      p.get("subjects.experts"))
     return DatasetPlan(recs, layout_spec(recs[0].layout, configured, explicit), segmentation, calibrations,
                        tuple(options.order or ()), none)
 
@@ -168,7 +167,7 @@ def training_steps(ws: Workspace, p: Params) -> list[Step]:
     recorded, each recorded subject's own), then the datasets. Nothing when there are datasets
     (or no recordings)."""
     recorded = ws.subjects()
-    if not recorded or any(dataset_path(ws, kind).is_file() for kind in KINDS):
+    if not recorded or find_datasets(ws):
         return []
     name, experts = p.get("dataset.calibration"), p.get("subjects.experts")
     shared, note, steps = None, "", []

@@ -40,10 +40,10 @@ from pipeline.errors import UserError
 from pipeline.evaluation.bundled import bundle_calibration
 from pipeline.features.spec import FeatureSpec
 from pipeline.fileio import sha256_file
-from pipeline.prepare import CALIBRATION_KINDS, keep_calibration
+from pipeline.prepare import keep_calibration
 from pipeline.recording.reader import Recording, read_recording
 from pipeline.recording.select import newest_with
-from pipeline.segmentation.session import Calibration, MotionParams, calibrate
+from pipeline.segmentation.session import CALIBRATION_KINDS, Calibration, MotionParams, calibrate
 from pipeline.training import Head, TrainParams, labels, select
 from pipeline.workspace import Workspace, check_subject
 
@@ -88,12 +88,12 @@ def adapt_recording(ws: Workspace, subject: str, bundle: Bundle, path: Path | No
     """The person's recording: ``path``, else their newest with calibration blocks and steps of
     each of the bundle's gesture kinds; its layout must be the bundle's."""
     if path is None:
-        rec = newest_with(ws, subject, CALIBRATION_KINDS | set(bundle.kinds), "adapt")
+        rec = newest_with(ws, subject, {*CALIBRATION_KINDS, *bundle.kinds}, "adapt")
     else:
         rec = read_recording(path)
         if rec.subject != subject:
             raise UserError(f"{path} is a recording of {rec.subject or 'no subject'}, not of {subject}")
-        missing = sorted((CALIBRATION_KINDS | set(bundle.kinds)) - {a.kind for a in rec.annotations})
+        missing = sorted({*CALIBRATION_KINDS, *bundle.kinds} - {a.kind for a in rec.annotations})
         if missing:
             raise UserError(f"{path} has no {', '.join(missing)} steps; record one with: hri record --subject {subject} --protocol adapt")
     bundle.check_layout(rec.layout.to_dict(), str(rec.path))

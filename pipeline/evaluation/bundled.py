@@ -148,9 +148,9 @@ class Testable:
 
 def testable(ws: Any, bundle: Bundle) -> Testable:
     """The workspace's datasets if they match the bundle (:func:`matching_datasets`), else its recordings."""
-    from pipeline.artifacts import KINDS, dataset_path, dataset_subjects, workspace_datasets
+    from pipeline.artifacts import dataset_subjects, find_datasets
 
-    found = workspace_datasets(ws) if any(dataset_path(ws, k).is_file() for k in KINDS) else {}
+    found = find_datasets(ws)
     if matching_datasets(found, bundle.manifest):
         return Testable(found, dataset_subjects(found), "in the datasets")
     return Testable(None, ws.subjects(), "under recordings/")

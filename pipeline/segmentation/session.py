@@ -78,10 +78,14 @@ def _frames(stamps: np.ndarray, start_ns: int, stop_ns: int) -> slice:
     return slice(int(np.searchsorted(stamps, start_ns)), int(np.searchsorted(stamps, stop_ns)))
 
 
+#: The protocol steps the GA calibrates on (eq. 2): a static and a slow-motion block.
+CALIBRATION_KINDS = ("calibration-static", "calibration-motion")
+
+
 def calibration_blocks(rec: Recording, table: FeatureTable, trim_s: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """The features of the recording's last static and slow-motion calibration steps."""
     found = {}
-    for kind in ("calibration-static", "calibration-motion"):
+    for kind in CALIBRATION_KINDS:
         steps = [a for a in rec.annotations if a.kind == kind]
         if steps:
             found[kind] = steps[-1]
