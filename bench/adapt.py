@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 import tempfile
 import time
@@ -40,21 +39,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.real_data import hri  # noqa: E402
+from bench.real_data import copy_demo, hri  # noqa: E402
 from pipeline.fileio import write_atomic, write_json  # noqa: E402
 
 SPLITS = {"development": [f"P{i:02d}" for i in range(1, 6)], "test": [f"P{i:02d}" for i in range(6, 11)]}
 TEST_PROTOCOL = ROOT / "bench" / "adapt-test.yaml"
 SHOTS = (1, 3, 5)
 BASE = "1.0.0"
-
-
-def copy_workspace(source: Path, to: Path) -> None:
-    """The demo workspace's recordings (hard links: nothing rewrites them), artifacts and params."""
-    shutil.copytree(source / "recordings", to / "recordings", copy_function=lambda s, d: Path(d).hardlink_to(s))
-    shutil.copytree(source / "artifacts", to / "artifacts", ignore=shutil.ignore_patterns("previous", "real-data", "reports"))
-    if (source / "params.yaml").is_file():
-        shutil.copy2(source / "params.yaml", to / "params.yaml")
 
 
 def recorded(ws: Path, printed: str) -> Path:
@@ -125,7 +116,7 @@ def main() -> None:
     people = args.people.split(",") if args.people else SPLITS[args.split]
     work = args.work or Path(tempfile.mkdtemp(prefix="hri-adapt-"))
     train, test, shift = work / "train", work / "test", work / "shift"
-    copy_workspace(args.source, train)
+    copy_demo(args.source, train)
     started = time.perf_counter()
     results: dict[str, dict[str, dict]] = {}
     seconds: list[float] = []

@@ -35,7 +35,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from bench.real_data import _spread, hri  # noqa: E402
+from bench.real_data import _spread, copy_demo, hri  # noqa: E402
 from pipeline.fileio import write_atomic, write_json  # noqa: E402
 from pipeline.selection import candidates  # noqa: E402
 from pipeline.training import BASELINES  # noqa: E402
@@ -45,17 +45,17 @@ from pipeline.training import BASELINES  # noqa: E402
 class Spec:
     """One dataset: where its workspace comes from (under --source) and its subject split."""
     name: str
-    parts: tuple[str, ...]  # paths under --source copied into the workspace
+    part: str | None  # the workspace's folder under --source (None: --source is the demo workspace)
     dev: tuple[str, ...]
     test: tuple[str, ...]
     bundle: bool = False  # also export and score the shipped bundle
 
 
 SPECS = {
-    "sim": Spec("sim", ("recordings", "artifacts", "params.yaml"), ("A", "B"), tuple("CDEFG"), bundle=True),
-    "eaai": Spec("eaai", ("artifacts/real-data/eaai",), tuple(f"S{i:02d}" for i in range(1, 11)),
+    "sim": Spec("sim", None, ("A", "B"), tuple("CDEFG"), bundle=True),
+    "eaai": Spec("eaai", "artifacts/real-data/eaai", tuple(f"S{i:02d}" for i in range(1, 11)),
                  tuple(f"S{i:02d}" for i in range(11, 21))),
-    "uc2017": Spec("uc2017", ("artifacts/real-data/uc2017",), tuple(f"U{i}" for i in range(1, 5)),
+    "uc2017": Spec("uc2017", "artifacts/real-data/uc2017", tuple(f"U{i}" for i in range(1, 5)),
                    tuple(f"U{i}" for i in range(5, 9))),
 }
 
@@ -63,17 +63,10 @@ SPECS = {
 def copy_workspace(spec: Spec, source: Path, dest: Path) -> Path:
     """A private copy of the dataset's workspace (recordings hard-linked, never rewritten here)."""
     dest.mkdir(parents=True)
-    if len(spec.parts) == 1:
-        shutil.copytree(source / spec.parts[0], dest, dirs_exist_ok=True)
-        return dest
-    for part in spec.parts:
-        src = source / part
-        if part == "recordings":
-            shutil.copytree(src, dest / part, copy_function=lambda s, d: Path(d).hardlink_to(s))
-        elif src.is_dir():
-            shutil.copytree(src, dest / part, ignore=shutil.ignore_patterns("real-data", "previous"))
-        else:
-            shutil.copy2(src, dest / part)
+    if spec.part is None:
+        copy_demo(source, dest)
+    else:
+        shutil.copytree(source / spec.part, dest, dirs_exist_ok=True)
     return dest
 
 

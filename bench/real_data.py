@@ -65,6 +65,17 @@ def hri(workspace: Path, *args: str | Path) -> str:
     return proc.stdout
 
 
+def copy_demo(source: Path, to: Path) -> None:
+    """A private copy of a ``make demo`` workspace: its recordings (hard links: nothing rewrites
+    them), artifacts (without kept runs, reports and the real-data workspaces) and params.yaml."""
+    import shutil
+
+    shutil.copytree(source / "recordings", to / "recordings", copy_function=lambda s, d: Path(d).hardlink_to(s))
+    shutil.copytree(source / "artifacts", to / "artifacts", ignore=shutil.ignore_patterns("previous", "real-data", "reports"))
+    if (source / "params.yaml").is_file():
+        shutil.copy2(source / "params.yaml", to / "params.yaml")
+
+
 def _spread(values) -> dict:
     v = np.asarray(values, float)
     return {"mean": float(v.mean()), "sd": float(v.std(ddof=1)) if len(v) > 1 else 0.0, "min": float(v.min()),

@@ -193,13 +193,11 @@ def deploy_workspace(gesture_workspace, tmp_path_factory) -> Path:
         shutil.copytree(gesture_workspace, root, dirs_exist_ok=True)
         for subject in ("A", "B"):
             simulate(root / "recordings" / subject / "20260105T080000Z.mcap", subject, "calibration")
-        for args in (("calibrate", "--subject", "experts", "--from", "A,B", "--generations", "20"),
-                     ("dataset", "build", "--subjects", "A,B,C", "--segmentation", "motion",
-                      "--calibration", "artifacts/calibration/experts.json"),
-                     ("train", "--subjects", "A,B", "--model", "mlp"),
-                     ("export",)):
-            code, _, err = invoke_hri(*args, cwd=root)
-            assert code == 0, f"hri {' '.join(args)}: {err}"
+        run_steps(root, ("calibrate", "--subject", "experts", "--from", "A,B", "--generations", "20"),
+                  ("dataset", "build", "--subjects", "A,B,C", "--segmentation", "motion",
+                   "--calibration", "artifacts/calibration/experts.json"),
+                  ("train", "--subjects", "A,B", "--model", "mlp"),
+                  ("export",))
 
     return built_once(tmp_path_factory, "deploy", build)
 

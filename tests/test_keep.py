@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import GESTURE_LABELS, invoke_hri, simulate
+from conftest import GESTURE_LABELS, invoke_hri, run_steps, simulate
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -108,10 +108,8 @@ def test_train_eval_and_export_work_on_the_one_kind_there_is(gesture_workspace, 
     else:
         ds = datasets.load(path)
         datasets.write(ds.rows(np.zeros(len(ds.x), bool)), path)
-    for args in (("train", "--subjects", "A,B", "--model", "svm"), ("eval", "--no-baselines", "--methods", "svm"),
-                 ("export", "--model", "svm", "--version", "1.0.0")):
-        code, out, err = invoke_hri(*args, cwd=root)
-        assert code == 0, f"hri {' '.join(args)}: {err}"
+    run_steps(root, ("train", "--subjects", "A,B", "--model", "svm"), ("eval", "--no-baselines", "--methods", "svm"),
+              ("export", "--model", "svm", "--version", "1.0.0"))
     assert f"| {kind.upper()} SVM" in (root / "artifacts" / "reports" / "eval.md").read_text()
     code, out, _ = invoke_hri("bundle", "inspect", "artifacts/bundles/hri-1.0.0.onnx", cwd=root)
     other = "DG" if kind == "sg" else "SG"
