@@ -81,27 +81,18 @@ def segment_cmd(
 
     Example: hri segment recordings/C/20261216T090000Z.mcap --calibration artifacts/calibration/A.json
     """
-    from pipeline.recording.reader import read_recording
-    from pipeline.segmentation.session import segment
     from pipeline.history import keeping
-    from pipeline.segmentation.store import calibration_path, load_calibration, segment_calibration, segments_path, write_segments
+    from pipeline.segmentation.store import segment_recordings
 
     ws = workspace()
     paths = recordings or ws.all_recordings()
     if not paths:
         raise UserError(f"no recordings under {ws.recordings}")
-    shared, fixed = params().get("dataset.calibration"), load_calibration(calibration) if calibration else None
     with progress(transient=True) as bar, keeping(ws.root, "segment") as kept:  # each recording's line stays; an error is then the last line
         task = bar.add_task("segment", total=len(paths))
-        for path in paths:
-            rec = read_recording(path)
-            used = calibration or segment_calibration(ws, rec.subject, shared)
-            table, blocks = segment(rec, fixed or load_calibration(used))
-            kept.add(segments_path(ws, rec))
-            out = write_segments(ws, rec, table, blocks)
-            why = "" if calibration or used == calibration_path(ws, rec.subject) else f", as {rec.subject} has no calibration of their own"
-            bar.console.print(f"{path}: {int(blocks.dynamic.sum())} dynamic, {int((~blocks.dynamic).sum())} static blocks "
-                              f"with {used}{why} -> {out}")
+        for done in segment_recordings(ws, paths, calibration, params().get("dataset.calibration"), kept):
+            why = "" if done.own else f", as {done.subject} has no calibration of their own"
+            bar.console.print(f"{done.path}: {done.dynamic} dynamic, {done.static} static blocks with {done.calibration}{why} -> {done.out}")
             bar.advance(task)
     say_kept(kept.line())
 

@@ -7,15 +7,18 @@ Parquet block table per recording under ``artifacts/segments/<subject>/``.
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from pipeline import jsonfiles
 from pipeline.errors import UserError
 from pipeline.fileio import write_atomic, write_json
-from pipeline.recording.reader import Recording
+from pipeline.recording.reader import Recording, read_recording
 from pipeline.segmentation.blocks import Blocks
 from pipeline.segmentation.features import FeatureTable
-from pipeline.segmentation.session import Calibration, block_table
+from pipeline.segmentation.session import Calibration, block_table, segment
 from pipeline.workspace import Workspace
 
 
@@ -81,3 +84,33 @@ def write_segments(ws: Workspace, rec: Recording, table: FeatureTable, blocks: B
     frame = pd.DataFrame(block_table(rec, table, blocks))
     write_atomic(out, lambda tmp: frame.to_parquet(tmp, index=False))
     return out
+
+
+@dataclass(frozen=True)
+class Segmented:
+    """One recording ``hri segment`` cut: its blocks, the calibration that cut them (``own``: the
+    one asked for or the subject's own, else the shared one stood in) and the table written."""
+
+    path: Path
+    subject: str
+    dynamic: int
+    static: int
+    calibration: Path
+    own: bool
+    out: Path
+
+
+def segment_recordings(ws: Workspace, paths: Sequence[Path], calibration: Path | None, shared: str,
+                       kept: Any) -> Iterator[Segmented]:
+    """Each recording segmented with ``calibration`` (else its subject's own, else the one named
+    ``shared``: :func:`segment_calibration`) and its table written, one at a time; ``kept`` (a
+    :class:`~pipeline.history.Kept`) keeps each table it replaces."""
+    fixed = load_calibration(calibration) if calibration else None
+    for path in paths:
+        rec = read_recording(path)
+        used = calibration or segment_calibration(ws, rec.subject, shared)
+        table, blocks = segment(rec, fixed or load_calibration(used))
+        kept.add(segments_path(ws, rec))
+        out = write_segments(ws, rec, table, blocks)
+        yield Segmented(Path(path), rec.subject, int(blocks.dynamic.sum()), int((~blocks.dynamic).sum()), used,
+                        calibration is not None or used == calibration_path(ws, rec.subject), out)
